@@ -1,0 +1,84 @@
+"""The job life cycle shared by simulations and threshold searches.
+
+Submit writes the record first (so the id exists before any worker sees it),
+then enqueues by task name. Every read checks the owner: another key's job
+is a 404, exactly like an unknown id.
+"""
+
+from __future__ import annotations
+
+import time
+import uuid
+from typing import Any
+
+from fastapi import HTTPException, Request, Response, status
+
+from app.jobs import ACTIVE, JobStore, Record
+from app.queue import QueueUnavailable, TaskQueue
+from worker.schemas import JobAccepted, JobLinks, JobStatus
+
+COLLECTION = {"simulation": "simulations", "threshold_search": "threshold-searches"}
+
+
+def links(request: Request, kind: str, job_id: str) -> JobLinks:
+    base = f"{request.scope.get('root_path', '')}/v1/{COLLECTION[kind]}/{job_id}"
+    return JobLinks(self=base, result=f"{base}/result")
+
+
+def submit(request: Request, response: Response, store: JobStore, queue: TaskQueue, *,
+           kind: str, task: str, payload: dict[str, Any], owner: str | None) -> JobAccepted:
+    """Write the job record, enqueue the task, answer 202 with a Location header."""
+    now = time.time()
+    record: Record = {"id": uuid.uuid4().hex, "kind": kind, "owner": owner, "status": "queued",
+                      "progress": 0.0, "error": None, "created_at": now, "updated_at": now,
+                      "request": payload}
+    store.create(record)
+    try:
+        task_id = queue.send(task, [record["id"], payload])
+    except QueueUnavailable as exc:
+        store.transition(record["id"], ACTIVE, status="failed",
+                         error={"code": "queue_unavailable", "message": str(exc), "field": None})
+        raise HTTPException(status.HTTP_503_SERVICE_UNAVAILABLE,
+                            "the task queue is not reachable") from exc
+    store.transition(record["id"], None, task_id=task_id)
+    job_links = links(request, kind, record["id"])
+    response.headers["Location"] = job_links.self
+    return JobAccepted(id=record["id"], status="queued", links=job_links)
+
+
+def owned(store: JobStore, job_id: str, kind: str, owner: str | None) -> Record:
+    """The job record, or 404 if unknown, of another kind, or another key's."""
+    record = store.get(job_id) if job_id.isalnum() else None
+    if record is None or record.get("kind") != kind or record.get("owner") != owner:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no {kind.replace('_', ' ')} {job_id}")
+    return record
+
+
+def status_view(request: Request, store: JobStore, record: Record) -> JobStatus:
+    view = JobStatus(links=links(request, record["kind"], record["id"]),
+                     **{k: v for k, v in record.items() if k in JobStatus.model_fields})
+    if record["kind"] == "threshold_search":
+        rows = store.units(record["id"])
+        view.runs_done = len(rows)
+        view.partial = {"rows": [rows[i] for i in sorted(rows)]}
+    return view
+
+
+def cancel(store: JobStore, record: Record) -> Record:
+    """Cancel a queued or running job; a finished job is left as it is."""
+    store.transition(record["id"], ACTIVE, status="cancelled")
+    return store.get(record["id"]) or record
+
+
+def result(store: JobStore, record: Record, include_time_histories: bool) -> dict[str, Any]:
+    """The stored result; 409 while the job has none (with its status and error)."""
+    if record["status"] != "succeeded":
+        raise HTTPException(status.HTTP_409_CONFLICT,
+                            {"message": f"job is {record['status']}, no result",
+                             "status": record["status"], "error": record.get("error")})
+    data = store.get_result(record["id"])
+    if data is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, "the result has expired")
+    if not include_time_histories:
+        data.pop("time_histories", None)
+    return data

@@ -1,0 +1,46 @@
+"""/v1/presets/vehicles and /v1/examples: what a new user starts from."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from fastapi import APIRouter, HTTPException, status
+
+from app.api.deps import OwnerDep, QueueDep, SettingsDep
+from app.api.routes.mappings import call_worker
+from app.queue import VEHICLE_PRESETS
+
+router = APIRouter(tags=["catalogue"])
+_presets: dict[str, Any] = {}
+
+
+@router.get("/presets/vehicles")
+def vehicle_presets(queue: QueueDep, settings: SettingsDep, _owner: OwnerDep) -> dict[str, Any]:
+    """The solver's vehicle presets with their sources (asked of a worker once, then cached)."""
+    if not _presets:
+        _presets.update(call_worker(queue, VEHICLE_PRESETS, [], settings.mapping_timeout_s))
+    return _presets
+
+
+def read_examples(folder: Path) -> list[dict[str, Any]]:
+    """Every ``*.json`` under ``folder`` as {name, body}, sorted by name."""
+    if not folder.is_dir():
+        return []
+    return [{"name": p.stem, "body": json.loads(p.read_text())}
+            for p in sorted(folder.glob("*.json"))]
+
+
+@router.get("/examples")
+def examples(settings: SettingsDep, _owner: OwnerDep) -> list[dict[str, Any]]:
+    """The seed's studies as ready request bodies (from the repository's examples/)."""
+    return read_examples(settings.examples_dir)
+
+
+@router.get("/examples/{name}")
+def example(name: str, settings: SettingsDep, _owner: OwnerDep) -> dict[str, Any]:
+    for item in read_examples(settings.examples_dir):
+        if item["name"] == name:
+            return item
+    raise HTTPException(status.HTTP_404_NOT_FOUND, f"no example {name}")

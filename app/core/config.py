@@ -1,0 +1,76 @@
+"""Service settings: one class, read from ``RIDESAFE_*`` environment variables.
+
+``get_settings()`` is cached; tests override it through
+``app.dependency_overrides[get_settings]`` or by clearing the cache after
+changing the environment.
+
+Two deployments share these settings:
+
+* **Redis** (``RIDESAFE_REDIS_URL`` set): Redis is the Celery broker, the
+  result backend and the job store.
+* **Embedded default** (no Redis URL): kombu's filesystem transport, Celery's
+  file result backend and job records on disk, all under ``data_dir``.
+"""
+
+from __future__ import annotations
+
+import os
+from functools import lru_cache
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+PLACEHOLDER_KEYS = frozenset({"changeme", "change-me", "secret", "test", "dev"})
+
+
+def _default_data_dir() -> Path:
+    base = os.environ.get("XDG_DATA_HOME") or Path.home() / ".local" / "share"
+    return Path(base) / "ridesafe"
+
+
+class Settings(BaseSettings):
+    """Everything the API, the worker and the CLI read from the environment."""
+
+    model_config = SettingsConfigDict(env_prefix="RIDESAFE_", extra="ignore")
+
+    environment: Literal["development", "production"] = "development"
+    redis_url: str | None = None
+    data_dir: Path = Field(default_factory=_default_data_dir)
+    api_keys: str = ""  # comma-separated; empty: no authentication
+    result_expires_s: int = Field(7 * 24 * 3600, ge=60)
+    task_soft_time_limit_s: int = Field(3300, ge=1)
+    task_time_limit_s: int = Field(3600, ge=1)
+    mapping_timeout_s: float = Field(120.0, gt=0)
+    progress_interval_s: float = Field(0.5, ge=0)
+    worker_heartbeat_s: float = Field(2.0, gt=0)
+    worker_alive_s: float = Field(10.0, gt=0)
+    examples_dir: Path = Path(__file__).resolve().parents[2] / "examples"
+
+    @property
+    def embedded(self) -> bool:
+        return not self.redis_url
+
+    @property
+    def api_key_list(self) -> list[str]:
+        return [k.strip() for k in self.api_keys.split(",") if k.strip()]
+
+    @property
+    def visibility_timeout_s(self) -> int:
+        """Broker redelivery delay: longer than the hard limit, so no task runs twice."""
+        return self.task_time_limit_s + 600
+
+    @model_validator(mode="after")
+    def _check(self) -> Settings:
+        if self.task_soft_time_limit_s >= self.task_time_limit_s:
+            raise ValueError("task_soft_time_limit_s must be below task_time_limit_s")
+        weak = PLACEHOLDER_KEYS & {k.lower() for k in self.api_key_list}
+        if self.environment == "production" and weak:
+            raise ValueError(f"placeholder API key refused in production: {sorted(weak)[0]}")
+        return self
+
+
+@lru_cache
+def get_settings() -> Settings:
+    return Settings()

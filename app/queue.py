@@ -1,0 +1,65 @@
+"""The API's view of the task queue: send a task by name, or call one and wait.
+
+:class:`CeleryQueue` is the real one; tests pass a fake with the same three
+methods. Task names are the contract with :mod:`worker.tasks`; the API never
+imports the worker's tasks or the solver.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+SIMULATE = "ridesafe.simulate"
+THRESHOLD_SEARCH = "ridesafe.threshold_search"
+MAPPING = "ridesafe.mapping"
+VEHICLE_PRESETS = "ridesafe.vehicle_presets"
+
+
+class QueueTimeout(Exception):
+    """A synchronous call got no answer in time (no worker, or a slow one)."""
+
+
+class QueueUnavailable(Exception):
+    """The broker could not be reached."""
+
+
+class TaskQueue(Protocol):
+    def send(self, name: str, args: list[Any]) -> str:
+        """Enqueue task ``name``; return its task id."""
+
+    def call(self, name: str, args: list[Any], timeout_s: float) -> Any:
+        """Enqueue and wait for the return value; QueueTimeout after ``timeout_s``."""
+
+    def broker_reachable(self) -> bool: ...
+
+
+class CeleryQueue:
+    """Sends tasks through the Celery app of :mod:`worker.celery_app`."""
+
+    def __init__(self, celery: Any) -> None:
+        self.celery = celery
+
+    def send(self, name: str, args: list[Any]) -> str:
+        try:
+            return str(self.celery.send_task(name, args=args).id)
+        except Exception as exc:  # kombu raises OperationalError and friends
+            raise QueueUnavailable(str(exc)) from exc
+
+    def call(self, name: str, args: list[Any], timeout_s: float) -> Any:
+        from celery.exceptions import TimeoutError as CeleryTimeout
+
+        result = self.celery.send_task(name, args=args)
+        try:
+            return result.get(timeout=timeout_s, interval=0.1, propagate=True)
+        except CeleryTimeout as exc:
+            raise QueueTimeout(f"{name}: no answer within {timeout_s:g} s") from exc
+        finally:
+            result.forget()
+
+    def broker_reachable(self) -> bool:
+        try:
+            with self.celery.connection_for_write() as conn:
+                conn.ensure_connection(max_retries=1, timeout=2)
+            return True
+        except Exception:
+            return False

@@ -1,0 +1,255 @@
+"""Celery tasks: thin adapters from a job to a solver call.
+
+Each task converts its JSON payload with the solver's strict reader, calls
+one solver entry point, reports throttled progress to the job record (and
+the Celery task state), and stores the result. A :class:`SimulationError`
+becomes a structured failed job ``{code, message, field}`` and is not
+retried; any other exception is recorded and raised again (it is a bug). A
+worker that dies mid-task leaves the message unacknowledged (``acks_late``),
+so the job runs again on another worker.
+
+A threshold search is planned here and fanned out as a Celery group of
+independent runs; each run stores its row, and the run that completes the
+set combines them (claimed once, atomically, through the job store).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import socket
+import threading
+import time
+from collections.abc import Callable
+from functools import lru_cache
+from typing import Any
+
+from celery import group
+from celery.exceptions import SoftTimeLimitExceeded
+from celery.signals import worker_ready, worker_shutdown
+
+from app.core.config import get_settings
+from app.jobs import ACTIVE, JobStore, store_from_settings
+from solver.errors import SimulationError
+from solver.scenario import scenario_from_dict, threshold_search_from_dict
+from worker.celery_app import celery_app
+
+log = logging.getLogger(__name__)
+Progress = Callable[[float], None]
+
+
+class JobCancelled(Exception):
+    """The job was cancelled (or expired) while it ran."""
+
+
+@lru_cache
+def job_store() -> JobStore:
+    return store_from_settings(get_settings())
+
+
+class ProgressReporter:
+    """A solver ``progress(fraction)`` callback that writes at most every ``interval_s``.
+
+    Each write also checks the record: a cancelled job raises
+    :class:`JobCancelled` inside the solver's loop, which ends the run.
+    ``write=False`` only checks for cancellation (threshold runs, whose
+    progress is runs done / runs planned).
+    """
+
+    def __init__(self, store: JobStore, job_id: str, interval_s: float, *, write: bool = True,
+                 on_progress: Progress | None = None) -> None:
+        self.store, self.job_id, self.interval_s = store, job_id, interval_s
+        self.write, self.on_progress = write, on_progress
+        self.last = -float("inf")
+        self.writes = 0
+
+    def __call__(self, fraction: float) -> None:
+        now = time.monotonic()
+        if now - self.last < self.interval_s:
+            return
+        self.last = now
+        fraction = min(max(float(fraction), 0.0), 1.0)
+        fields = {"progress": fraction} if self.write else {}
+        if not self.store.transition(self.job_id, ACTIVE, **fields):
+            raise JobCancelled(self.job_id)
+        self.writes += 1
+        if self.on_progress is not None:
+            self.on_progress(fraction)
+
+
+def fail(store: JobStore, job_id: str, code: str, message: str, field: str | None = None) -> None:
+    store.transition(job_id, ACTIVE, status="failed",
+                     error={"code": code, "message": message, "field": field})
+
+
+def guarded(store: JobStore, job_id: str, work: Callable[[], Any]) -> tuple[str, Any]:
+    """Call ``work`` and record a failure on the job: ("ok", value) or (status, None)."""
+    try:
+        return "ok", work()
+    except JobCancelled:
+        return "cancelled", None
+    except SimulationError as exc:
+        store.transition(job_id, ACTIVE, status="failed", error=exc.to_dict())
+        return "failed", None
+    except SoftTimeLimitExceeded:
+        fail(store, job_id, "time_limit", "the run exceeded the task time limit")
+        return "failed", None
+    except Exception as exc:
+        fail(store, job_id, "internal_error", f"{type(exc).__name__}: {exc}")
+        raise
+
+
+def run_job(store: JobStore, job_id: str, work: Callable[[ProgressReporter], dict[str, Any]],
+            reporter: ProgressReporter) -> str:
+    """Run ``work`` for a queued/running job and record how it ended; return the status."""
+    if not store.transition(job_id, ACTIVE, status="running"):
+        return "skipped"
+    status, result = guarded(store, job_id, lambda: work(reporter))
+    if status != "ok":
+        return status
+    store.set_result(job_id, result)
+    store.transition(job_id, ACTIVE, status="succeeded", progress=1.0)
+    return "succeeded"
+
+
+def simulate_scenario(scenario: dict[str, Any], progress: Progress) -> dict[str, Any]:
+    from solver.simulate import simulate
+
+    return simulate(scenario_from_dict(scenario), progress)
+
+
+def _reporter(task: Any, job_id: str, *, write: bool = True) -> ProgressReporter:
+    def on_progress(fraction: float) -> None:
+        if task.request.id:
+            task.update_state(state="PROGRESS", meta={"job_id": job_id, "progress": fraction})
+
+    return ProgressReporter(job_store(), job_id, get_settings().progress_interval_s,
+                            write=write, on_progress=on_progress)
+
+
+@celery_app.task(name="ridesafe.simulate", bind=True)
+def simulate_task(self: Any, job_id: str, scenario: dict[str, Any]) -> str:
+    return run_job(job_store(), job_id, lambda p: simulate_scenario(scenario, p),
+                   _reporter(self, job_id))
+
+
+@celery_app.task(name="ridesafe.mapping")
+def mapping_task(scenario: dict[str, Any]) -> dict[str, Any]:
+    """The mapping answer, or ``{"error": {code, message, field}}`` for a SimulationError."""
+    from solver.mapping import mapping_from_scenario
+
+    try:
+        return {"result": mapping_from_scenario(scenario_from_dict(scenario))}
+    except SimulationError as exc:
+        return {"error": exc.to_dict()}
+
+
+@celery_app.task(name="ridesafe.vehicle_presets")
+def vehicle_presets_task() -> dict[str, dict[str, Any]]:
+    """The solver's vehicle presets, each with its source, as JSON."""
+    import dataclasses
+
+    from solver.vehicle import PRESETS
+
+    return {name: dataclasses.asdict(params) for name, params in PRESETS.items()}
+
+
+def plan_search(store: JobStore, job_id: str, spec: dict[str, Any]) -> list[dict[str, Any]]:
+    """Plan a search's runs and mark the job running; [] if it ended or failed."""
+    from solver.threshold import plan_units
+
+    if not store.transition(job_id, ACTIVE, status="running"):
+        return []
+    status, units = guarded(store, job_id, lambda: plan_units(threshold_search_from_dict(spec)))
+    if status != "ok":
+        return []
+    store.transition(job_id, ACTIVE, runs_planned=len(units), runs_done=0, progress=0.0)
+    return units
+
+
+def finish_run(store: JobStore, job_id: str, index: int, row: dict[str, Any],
+               spec: dict[str, Any]) -> bool:
+    """Store one run's row; the caller completing the set combines. True if it did."""
+    from solver.threshold import combine
+
+    done = store.add_unit(job_id, index, row)
+    record = store.get(job_id) or {}
+    planned = int(record.get("runs_planned") or 0)
+    store.transition(job_id, ACTIVE, runs_done=done, progress=done / max(planned, 1))
+    if planned == 0 or done < planned or not store.claim(job_id, "combine"):
+        return False
+    rows = store.units(job_id)
+    status, result = guarded(store, job_id, lambda: combine(
+        threshold_search_from_dict(spec), [rows[i] for i in range(planned)]))
+    if status != "ok":
+        return False
+    store.set_result(job_id, result)
+    store.transition(job_id, ACTIVE, status="succeeded", progress=1.0)
+    return True
+
+
+def run_search_unit(store: JobStore, job_id: str, index: int, unit: dict[str, Any],
+                    spec: dict[str, Any], reporter: ProgressReporter) -> str:
+    """One run of a threshold search, recorded like a job of its own."""
+    from solver.threshold import run_unit
+
+    if not store.transition(job_id, ACTIVE):
+        return "skipped"
+    status, row = guarded(store, job_id, lambda: run_unit(unit, reporter))
+    if status != "ok":
+        return status
+    return "combined" if finish_run(store, job_id, index, row, spec) else "stored"
+
+
+@celery_app.task(name="ridesafe.threshold_search")
+def threshold_search_task(job_id: str, spec: dict[str, Any]) -> int:
+    """Plan the search and fan its runs out as a group; returns the number of runs."""
+    units = plan_search(job_store(), job_id, spec)
+    if units:
+        group(threshold_unit_task.s(job_id, i, unit, spec) for i, unit in enumerate(units)).delay()
+    return len(units)
+
+
+@celery_app.task(name="ridesafe.threshold_unit", bind=True)
+def threshold_unit_task(self: Any, job_id: str, index: int, unit: dict[str, Any],
+                        spec: dict[str, Any]) -> str:
+    return run_search_unit(job_store(), job_id, index, unit, spec,
+                           _reporter(self, job_id, write=False))
+
+
+class Heartbeat(threading.Thread):
+    """Marks this worker alive in the job store every ``interval_s`` (for /readyz)."""
+
+    def __init__(self, store: JobStore, name: str, interval_s: float) -> None:
+        super().__init__(name="ridesafe-heartbeat", daemon=True)
+        self.store, self.worker, self.interval_s = store, name, interval_s
+        self.stopped = threading.Event()
+
+    def run(self) -> None:
+        while not self.stopped.is_set():
+            try:
+                self.store.beat(self.worker)
+            except Exception:  # the store may be briefly unreachable; keep beating
+                log.exception("worker heartbeat failed")
+            self.stopped.wait(self.interval_s)
+
+    def stop(self) -> None:
+        self.stopped.set()
+        self.store.forget_worker(self.worker)
+
+
+_heartbeat: list[Heartbeat] = []
+
+
+@worker_ready.connect
+def _start_heartbeat(sender: Any = None, **_: Any) -> None:
+    name = f"{getattr(sender, 'hostname', None) or socket.gethostname()}.{os.getpid()}"
+    beat = Heartbeat(job_store(), name, get_settings().worker_heartbeat_s)
+    beat.start()
+    _heartbeat.append(beat)
+
+
+@worker_shutdown.connect
+def _stop_heartbeat(**_: Any) -> None:
+    while _heartbeat:
+        _heartbeat.pop().stop()
