@@ -1,0 +1,415 @@
+"""Newmark integration of structure + vehicle with moving Hertz contacts: factor once.
+
+The structure and the vehicle are linear and time-invariant; they form one
+block-diagonal system ``M a + C v + K u = f + f_contact(u)``. With Newmark
+(``gamma``, ``beta``) each step solves ``K_eff u_{n+1} = r_n + f_contact``,
+``K_eff = K + a0 M + a1 C`` (SPD, factorised ONCE per model and time step).
+
+The only nonlinear, time-varying part is the m wheel-rail contacts. Contact i
+has compression ``dz_i = c_i . u[dofs_i] - r_i`` and applies ``-c_i P_i`` (see
+:mod:`solver.contact`). Per step (the low-rank coupling):
+
+1. ``u* = K_eff^-1 r_n``: one triangular-solve pair (no contact forces);
+2. ``dz = d0 - F P(dz)`` with ``d0 = c . u* - r`` and the m x m flexibility
+   ``F_ij = c_i K_eff^-1 c_j^T``, read from precomputed columns of
+   ``K_eff^-1`` at the rail and wheel DOFs; a few Newton iterations on m
+   unknowns;
+3. ``u_{n+1} = u* - sum_i P_i K_eff^-1 c_i^T``: a rank-m update.
+
+The columns at rail DOFs are computed once each, in blocks of nodes, when the
+train first reaches them, and kept in a ring buffer sized to the train, so
+memory stays ``O(n * train length)`` for any model length.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as la
+import scipy.sparse as sp
+import scipy.sparse.csgraph as csgraph
+import scipy.sparse.linalg as spla
+from numpy.typing import NDArray
+
+from solver.contact import ContactPath, hertz_force, hertz_stiffness
+from solver.errors import ConvergenceError, DivergenceError, InvalidModelError, SingularSystemError
+
+RUNAWAY_M = 1.0  # assumption: any displacement beyond 1 m means the run has diverged
+NEWTON_TOL_M = 1e-14  # contact-compression step below which Newton has converged, m
+NEWTON_MAX_ITER = 40
+BLOCK_NODES = 32  # rail nodes whose K_eff^-1 columns are computed together (one multi-RHS solve)
+
+
+@dataclass(frozen=True, slots=True)
+class NewmarkScheme:
+    """Newmark-beta parameters (REFERENCE 8).
+
+    average_acceleration (0.5, 0.25): unconditionally stable, no numerical
+    damping, conserves the energy of an undamped linear system exactly.
+    damped (0.6, 0.3025): unconditionally stable, damps high frequencies.
+    """
+
+    gamma: float
+    beta: float
+
+    def coefficients(self, dt: float) -> NDArray[np.float64]:
+        """(a0 .. a7) of the displacement form of Newmark (Bathe's notation)."""
+        g, b = self.gamma, self.beta
+        return np.array([1 / (b * dt**2), g / (b * dt), 1 / (b * dt), 1 / (2 * b) - 1,
+                         g / b - 1, dt / 2 * (g / b - 2), dt * (1 - g), g * dt])
+
+
+NEWMARK: dict[str, NewmarkScheme] = {
+    "average_acceleration": NewmarkScheme(0.5, 0.25),  # REFERENCE 8
+    "damped": NewmarkScheme(0.6, 0.3025),  # REFERENCE 8
+}
+
+
+@dataclass(frozen=True, slots=True)
+class LinearSystem:
+    """M, C, K (n, n) symmetric sparse (kg, N*s/m, N/m) and a constant load f_N (n,)."""
+
+    M: sp.csr_array
+    C: sp.csr_array
+    K: sp.csr_array
+    f_N: NDArray[np.float64]
+
+    @property
+    def n_dof(self) -> int:
+        return int(self.K.shape[0])
+
+    def effective_stiffness(self, scheme: NewmarkScheme, dt: float) -> sp.csr_array:
+        a = scheme.coefficients(dt)
+        return sp.csr_array(self.K + a[0] * self.M + a[1] * self.C)
+
+
+@dataclass(frozen=True, slots=True)
+class MovingForces:
+    """Prescribed forces moving along the rail (no vehicle).
+
+    dofs, weights : (n_t, k, 4) Hermite DOFs and weights at each time level.
+    force_N : (k,) constant downward forces, N.
+    """
+
+    dofs: NDArray[np.int64]
+    weights: NDArray[np.float64]
+    force_N: NDArray[np.float64]
+
+    def add_to(self, step: int, rhs: NDArray[np.float64]) -> None:
+        np.add.at(rhs, self.dofs[step], self.weights[step] * self.force_N[:, None])
+
+
+@dataclass(frozen=True, slots=True)
+class Recording:
+    """What to keep: probe DOFs every step, a field every ``field_every`` steps."""
+
+    probe_dofs: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    field_dofs: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    field_every: int = 10
+
+
+@dataclass(frozen=True, slots=True)
+class History:
+    """Recorded response of one run; ``n_t = steps + 1`` time levels.
+
+    contact_force_N, compression_m, rail_under_wheel_m : (n_t, m).
+    probe_u, probe_a : (n_t, n_probe) displacement and acceleration at the probes.
+    field_t_s : (n_f,) and field_u : (n_f, n_field) decimated displacement field.
+    counters : steps, newton_iterations, solves, factorizations, column_solves, wall_s.
+    """
+
+    t_s: NDArray[np.float64]
+    contact_force_N: NDArray[np.float64]
+    compression_m: NDArray[np.float64]
+    rail_under_wheel_m: NDArray[np.float64]
+    probe_u: NDArray[np.float64]
+    probe_a: NDArray[np.float64]
+    field_t_s: NDArray[np.float64]
+    field_u: NDArray[np.float64]
+    u_final: NDArray[np.float64]
+    v_final: NDArray[np.float64]
+    counters: dict[str, float]
+
+
+class Factor:
+    """Cholesky-type factor of an SPD sparse matrix; ``solve`` takes (n,) or (n, k).
+
+    method ``banded``: reverse Cuthill-McKee, then LAPACK banded Cholesky
+    (dpbtrf / dpbtrs). ``splu``: SuperLU with a symmetric minimum-degree
+    ordering and diagonal pivoting (symmetric mode). ``auto`` picks ``banded``
+    when the RCM band is narrow enough that its factor is not much larger
+    than SuperLU's (measured in bench/bench_dynamics.py).
+    """
+
+    def __init__(self, A: sp.sparray, method: str = "auto") -> None:
+        A = sp.csr_array(A)
+        self.n = A.shape[0]
+        perm = csgraph.reverse_cuthill_mckee(sp.csr_matrix(A), symmetric_mode=True)
+        coo = A[perm][:, perm].tocoo()
+        bw = int(np.max(np.abs(coo.row - coo.col))) if coo.nnz else 0
+        if method == "auto":
+            method = "banded" if bw * self.n <= 40 * A.nnz + 64 * self.n else "splu"
+        self.method, self.bandwidth = method, bw
+        try:
+            if method == "banded":
+                self._init_banded(coo, perm, bw)
+            elif method == "splu":
+                self._lu = spla.splu(sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A",
+                                     diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+                self.factor_nnz = int(self._lu.L.nnz + self._lu.U.nnz)
+            else:
+                raise InvalidModelError(f"unknown factorisation {method!r}")
+        except (la.LinAlgError, RuntimeError) as err:
+            raise SingularSystemError(f"effective stiffness not factorisable: {err}") from err
+
+    def _init_banded(self, coo: sp.coo_array, perm: NDArray[np.int64], bw: int) -> None:
+        upper = coo.row <= coo.col
+        ab = np.zeros((bw + 1, self.n))
+        ab[bw + coo.row[upper] - coo.col[upper], coo.col[upper]] = coo.data[upper]
+        self._cb = la.cholesky_banded(ab, lower=False, check_finite=False)
+        self._perm = perm
+        self._iperm = np.argsort(perm)
+        self.factor_nnz = int((bw + 1) * self.n)
+
+    def solve(self, b: NDArray[np.float64]) -> NDArray[np.float64]:
+        if self.method == "splu":
+            return self._lu.solve(b)
+        x = la.cho_solve_banded((self._cb, False), b[self._perm], check_finite=False)
+        return x[self._iperm]
+
+
+class _ColumnCache:
+    """Rows of K_eff^-1 (= columns, K_eff symmetric) at the wheel DOFs and, ring-buffered, at rail DOFs.
+
+    Buffer rows 0..m-1 hold the wheel DOFs' rows; then ``cap`` blocks of
+    ``BLOCK_NODES`` rail nodes, block b in slot b mod cap.
+    """
+
+    def __init__(self, factor: Factor, n: int, rail_dofs: NDArray[np.int64],
+                 path: ContactPath) -> None:
+        self.factor, self.rail_dofs = factor, rail_dofs
+        wheel = np.unique(path.dofs[:, :, 4])
+        dof_node = np.full(n, -1)
+        dof_node[rail_dofs.ravel()] = np.repeat(np.arange(rail_dofs.shape[0]), 2)
+        nodes = dof_node[path.dofs[:, :, :4]]  # (n_t, m, 4)
+        if np.any(nodes < 0):
+            raise InvalidModelError("contact DOFs must be rail DOFs")
+        self.blocks = nodes[:, :, ::2] // BLOCK_NODES  # (n_t, m, 2) block of each element's nodes
+        span = int(np.max(self.blocks.max(axis=(1, 2)) - self.blocks.min(axis=(1, 2))))
+        self.cap = span + 2
+        self.m_w = wheel.size
+        self.buf = np.zeros((self.m_w + 2 * BLOCK_NODES * self.cap, n))
+        self.owner = np.full(self.cap, -1)
+        self.column_solves = 0
+        self._fill(np.arange(self.m_w), wheel)
+        comp = np.tile([0, 1], 2)
+        slot = self.blocks.repeat(2, axis=2) % self.cap  # (n_t, m, 4)
+        rail_rows = self.m_w + 2 * (BLOCK_NODES * slot + nodes % BLOCK_NODES) + comp
+        wheel_rows = np.searchsorted(wheel, path.dofs[:, :, 4])[:, :, None]
+        self.rows = np.concatenate([rail_rows, wheel_rows], axis=2)  # (n_t, m, 5)
+
+    def _fill(self, rows: NDArray[np.int64], dofs: NDArray[np.int64]) -> None:
+        rhs = np.zeros((self.buf.shape[1], dofs.size))
+        rhs[dofs, np.arange(dofs.size)] = 1.0
+        self.buf[rows] = self.factor.solve(rhs).T
+        self.column_solves += dofs.size
+
+    def ensure(self, step: int) -> None:
+        blocks = self.blocks[step].ravel()
+        slots = blocks % self.cap
+        if np.all(self.owner[slots] == blocks):
+            return
+        for b in np.unique(blocks[self.owner[slots] != blocks]):
+            nodes = np.arange(b * BLOCK_NODES, min((b + 1) * BLOCK_NODES, self.rail_dofs.shape[0]))
+            s = b % self.cap
+            rows = self.m_w + 2 * (BLOCK_NODES * s + nodes[:, None] - b * BLOCK_NODES) + np.arange(2)
+            self._fill(rows.ravel(), self.rail_dofs[nodes].ravel())
+            self.owner[s] = b
+
+
+def _solve_contacts(d0: NDArray, F: NDArray, G: float, dz0: NDArray, t: float,
+                    step: int) -> tuple[NDArray, int]:
+    """Newton with backtracking on g(dz) = dz + F P(dz) - d0 = 0 (m unknowns)."""
+    dz = dz0.copy()
+    eye = np.eye(d0.size)
+    g = dz + F @ hertz_force(dz, G) - d0
+    for it in range(1, NEWTON_MAX_ITER + 1):
+        J = eye + F * hertz_stiffness(dz, G)[None, :]
+        delta = np.linalg.solve(J, -g)
+        lam, norm0 = 1.0, np.linalg.norm(g)
+        while True:
+            trial = dz + lam * delta
+            g_trial = trial + F @ hertz_force(trial, G) - d0
+            if np.linalg.norm(g_trial) < norm0 or lam < 1e-6 or norm0 == 0.0:
+                break
+            lam *= 0.5
+        dz, g = trial, g_trial
+        if np.max(np.abs(lam * delta)) <= NEWTON_TOL_M:
+            return dz, it
+    raise ConvergenceError(f"wheel-rail contact Newton did not converge at t = {t:.6f} s "
+                           f"(step {step})")
+
+
+def check_state(values: NDArray[np.float64], t: float, step: int) -> None:
+    """Raise DivergenceError if ``values`` is non-finite or beyond RUNAWAY_M."""
+    if not np.all(np.isfinite(values)):
+        raise DivergenceError(f"non-finite state at t = {t:.6f} s (step {step})", time_s=t, step=step)
+    if values.size and np.max(np.abs(values)) > RUNAWAY_M:
+        raise DivergenceError(f"runaway displacement above {RUNAWAY_M} m at t = {t:.6f} s "
+                              f"(step {step})", time_s=t, step=step)
+
+
+class Recorder:
+    """Preallocated output arrays filled step by step (shared by both integrators)."""
+
+    def __init__(self, n_steps: int, dt: float, m: int, rec: Recording,
+                 progress: Callable[[float], None] | None) -> None:
+        n_t = n_steps + 1
+        self.rec, self.dt, self.n_steps, self.progress = rec, dt, n_steps, progress
+        self.force = np.zeros((n_t, m))
+        self.dz = np.zeros((n_t, m))
+        self.rail = np.zeros((n_t, m))
+        self.pu = np.zeros((n_t, rec.probe_dofs.size))
+        self.pa = np.zeros((n_t, rec.probe_dofs.size))
+        self.field_steps = np.arange(0, n_t, max(rec.field_every, 1))
+        self.fu = np.zeros((self.field_steps.size if rec.field_dofs.size else 0, rec.field_dofs.size))
+        self.every = max(1, n_steps // 100)
+        self.started = time.perf_counter()
+
+    def store(self, step: int, u: NDArray, a: NDArray, path: ContactPath | None,
+              dz: NDArray | None) -> None:
+        if path is not None and dz is not None:
+            self.dz[step] = dz
+            self.force[step] = hertz_force(dz, path.hertz_G)
+            self.rail[step] = path.rail_displacement(step, u)
+        self.pu[step] = u[self.rec.probe_dofs]
+        self.pa[step] = a[self.rec.probe_dofs]
+        if self.fu.shape[0] and step % max(self.rec.field_every, 1) == 0:
+            self.fu[step // max(self.rec.field_every, 1)] = u[self.rec.field_dofs]
+        if self.progress is not None and step > 0 and (step % self.every == 0 or step == self.n_steps):
+            self.progress(step / self.n_steps)
+
+    def history(self, u: NDArray, v: NDArray, counters: dict[str, float]) -> History:
+        counters["wall_s"] = time.perf_counter() - self.started
+        t = self.dt * np.arange(self.n_steps + 1)
+        return History(t, self.force, self.dz, self.rail, self.pu, self.pa,
+                       t[self.field_steps] if self.fu.shape[0] else np.zeros(0), self.fu,
+                       u, v, counters)
+
+
+def initial_acceleration(system: LinearSystem, u0: NDArray, v0: NDArray,
+                         contact_force: NDArray) -> NDArray:
+    """a0 = M^-1 (f + f_contact - C v0 - K u0)."""
+    residual = system.f_N + contact_force - system.C @ v0 - system.K @ u0
+    try:
+        return spla.spsolve(sp.csc_matrix(system.M), residual)
+    except RuntimeError as err:
+        raise SingularSystemError(f"mass matrix singular: {err}") from err
+
+
+def contact_load(path: ContactPath, step: int, dz: NDArray, n: int) -> NDArray:
+    """(n,) global force vector -sum_i c_i P_i of the contacts at a time level."""
+    f = np.zeros(n)
+    np.add.at(f, path.dofs[step], -path.coeff[step] * hertz_force(dz, path.hertz_G)[:, None])
+    return f
+
+
+@dataclass(frozen=True, slots=True)
+class RunInput:
+    """Everything a run needs besides the integrator: system, loads, start state, time grid."""
+
+    system: LinearSystem
+    dt_s: float
+    n_steps: int
+    u0: NDArray[np.float64]
+    v0: NDArray[np.float64]
+    a0: NDArray[np.float64] | None = None
+    contacts: ContactPath | None = None
+    forces: MovingForces | None = None
+    rail_dofs: NDArray[np.int64] | None = None  # (n_nodes, 2) rail DOFs, needed with contacts
+    recording: Recording = field(default_factory=Recording)
+    scheme: NewmarkScheme = NEWMARK["average_acceleration"]
+
+    def start(self) -> tuple[NDArray, NDArray, NDArray, NDArray | None]:
+        """u0, v0, a0 and the initial compressions (None without contacts)."""
+        n = self.system.n_dof
+        dz = self.contacts.compression(0, self.u0) if self.contacts is not None else None
+        if self.a0 is not None:
+            return self.u0.copy(), self.v0.copy(), self.a0.copy(), dz
+        f = contact_load(self.contacts, 0, dz, n) if self.contacts is not None else np.zeros(n)
+        if self.forces is not None:
+            self.forces.add_to(0, f)
+        return self.u0.copy(), self.v0.copy(), initial_acceleration(self.system, self.u0,
+                                                                    self.v0, f), dz
+
+
+class StepBase:
+    """Newmark bookkeeping shared by the fast and the reference integrator."""
+
+    def __init__(self, run: RunInput) -> None:
+        self.run = run
+        self.a = run.scheme.coefficients(run.dt_s)
+        self.M, self.C, self.f = run.system.M, run.system.C, run.system.f_N
+
+    def rhs(self, u: NDArray, v: NDArray, acc: NDArray, step: int) -> NDArray:
+        a = self.a
+        r = self.f + self.M @ (a[0] * u + a[2] * v + a[3] * acc) + self.C @ (a[1] * u + a[4] * v + a[5] * acc)
+        if self.run.forces is not None:
+            self.run.forces.add_to(step, r)
+        return r
+
+    def update(self, u_new: NDArray, u: NDArray, v: NDArray, acc: NDArray) -> tuple[NDArray, NDArray]:
+        a = self.a
+        acc_new = a[0] * (u_new - u) - a[2] * v - a[3] * acc
+        return v + a[6] * acc + a[7] * acc_new, acc_new
+
+
+def integrate_fast(run: RunInput, progress: Callable[[float], None] | None = None,
+                   factor: Factor | None = None, method: str = "auto") -> History:
+    """Fixed-factor Newmark with low-rank Newton coupling of the wheel-rail contacts.
+
+    ``factor`` may be passed in to reuse one factorisation of K_eff over runs
+    that share the model and the time step.
+    """
+    stepper = StepBase(run)
+    n, path = run.system.n_dof, run.contacts
+    if factor is None:
+        factor = Factor(run.system.effective_stiffness(run.scheme, run.dt_s), method)
+    m = path.n_contacts if path is not None else 0
+    rec = Recorder(run.n_steps, run.dt_s, m, run.recording, progress)
+    u, v, acc, dz = run.start()
+    rec.store(0, u, acc, path, dz)
+    cache = None
+    if path is not None:
+        if run.rail_dofs is None:
+            raise InvalidModelError("rail_dofs are needed to couple contacts")
+        cache = _ColumnCache(factor, n, run.rail_dofs, path)
+        gathered = np.empty((5 * m, n))
+    newton = 0
+    for step in range(1, run.n_steps + 1):
+        t = step * run.dt_s
+        u_new = factor.solve(stepper.rhs(u, v, acc, step))
+        if path is not None:
+            cache.ensure(step)
+            dofs, coeff = path.dofs[step].ravel(), path.coeff[step]
+            np.take(cache.buf, cache.rows[step].ravel(), axis=0, out=gathered)
+            S = gathered[:, dofs].reshape(m, 5, m, 5)
+            F = np.einsum("ia,jbia,jb->ij", coeff, S, coeff)
+            d0 = np.einsum("ij,ij->i", coeff, u_new[path.dofs[step]]) - path.irregularity_m[step]
+            dz, it = _solve_contacts(d0, F, path.hertz_G, dz, t, step)
+            newton += it
+            u_new -= (coeff * hertz_force(dz, path.hertz_G)[:, None]).ravel() @ gathered
+            check_state(u_new[dofs], t, step)
+        if step % 100 == 0:
+            check_state(u_new, t, step)
+        v, acc = stepper.update(u_new, u, v, acc)
+        u = u_new
+        rec.store(step, u, acc, path, dz)
+    check_state(u, run.n_steps * run.dt_s, run.n_steps)
+    counters = {"steps": run.n_steps, "newton_iterations": newton, "solves": run.n_steps,
+                "factorizations": 1, "column_solves": cache.column_solves if cache else 0,
+                "dofs": n}
+    return rec.history(u, v, counters)

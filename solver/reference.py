@@ -1,0 +1,96 @@
+"""Reference integrator: assemble the fully coupled matrix and re-factorise every iteration.
+
+The straightforward method the seed's time-varying coupling matrices suggest
+(seed eq. 12-18): at every Newton iteration of every step, the Hertz contacts
+are linearised at the current state, their stiffness ``k_H c^T c`` is placed
+into the global effective matrix through the Hermite weights of the rail
+element under each wheel, and the whole system is factorised and solved.
+
+It solves exactly the same discrete equations as
+:func:`solver.integrate.integrate_fast` and exists only to prove the fast
+path right and to measure its speed-up. Do not use it for production runs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from numpy.typing import NDArray
+
+from solver.contact import ContactPath, hertz_force, hertz_stiffness
+from solver.errors import ConvergenceError, SingularSystemError
+from solver.integrate import (
+    NEWTON_MAX_ITER,
+    NEWTON_TOL_M,
+    History,
+    Recorder,
+    RunInput,
+    StepBase,
+    check_state,
+)
+
+
+def _coupled_matrix(K_eff: sp.csr_array, path: ContactPath, step: int,
+                    k_hertz: NDArray[np.float64]) -> sp.csc_matrix:
+    """K_eff + sum_i k_H,i c_i^T c_i at the contact DOFs of this time level."""
+    d, c = path.dofs[step], path.coeff[step]
+    rows = np.repeat(d, 5, axis=1).ravel()
+    cols = np.tile(d, (1, 5)).ravel()
+    vals = (k_hertz[:, None, None] * c[:, :, None] * c[:, None, :]).ravel()
+    n = K_eff.shape[0]
+    return sp.csc_matrix(K_eff + sp.coo_array((vals, (rows, cols)), shape=(n, n)))
+
+
+def _factor_solve(A: sp.csc_matrix, b: NDArray[np.float64]) -> NDArray[np.float64]:
+    try:
+        return spla.splu(A).solve(b)
+    except RuntimeError as err:
+        raise SingularSystemError(f"coupled matrix not factorisable: {err}") from err
+
+
+def _newton_step(K_eff: sp.csr_array, r: NDArray, u: NDArray, path: ContactPath, step: int,
+                 t: float) -> tuple[NDArray, NDArray, int]:
+    """Solve K_eff u + c^T P(c u - r_irr) = r by Newton, re-factorising each iteration."""
+    for it in range(1, NEWTON_MAX_ITER + 1):
+        dz = path.compression(step, u)
+        force = hertz_force(dz, path.hertz_G)
+        residual = K_eff @ u - r
+        np.add.at(residual, path.dofs[step], path.coeff[step] * force[:, None])
+        J = _coupled_matrix(K_eff, path, step, hertz_stiffness(dz, path.hertz_G))
+        du = _factor_solve(J, -residual)
+        u = u + du
+        change = np.einsum("ij,ij->i", path.coeff[step], du[path.dofs[step]])
+        if np.max(np.abs(change)) <= NEWTON_TOL_M:
+            return u, path.compression(step, u), it
+    raise ConvergenceError(f"coupled Newton did not converge at t = {t:.6f} s (step {step})")
+
+
+def integrate_reference(run: RunInput, progress: Callable[[float], None] | None = None) -> History:
+    """Newmark on the fully coupled system, re-assembled and re-factorised every iteration."""
+    stepper = StepBase(run)
+    K_eff = run.system.effective_stiffness(run.scheme, run.dt_s)
+    path = run.contacts
+    m = path.n_contacts if path is not None else 0
+    rec = Recorder(run.n_steps, run.dt_s, m, run.recording, progress)
+    u, v, acc, dz = run.start()
+    rec.store(0, u, acc, path, dz)
+    newton = factorizations = 0
+    for step in range(1, run.n_steps + 1):
+        t = step * run.dt_s
+        r = stepper.rhs(u, v, acc, step)
+        if path is None:
+            u_new, it = _factor_solve(sp.csc_matrix(K_eff), r), 1
+        else:
+            u_new, dz, it = _newton_step(K_eff, r, u, path, step, t)
+        newton += it
+        factorizations += it
+        check_state(u_new, t, step)
+        v, acc = stepper.update(u_new, u, v, acc)
+        u = u_new
+        rec.store(step, u, acc, path, dz)
+    counters = {"steps": run.n_steps, "newton_iterations": newton, "solves": factorizations,
+                "factorizations": factorizations, "column_solves": 0, "dofs": run.system.n_dof}
+    return rec.history(u, v, counters)
