@@ -1,0 +1,341 @@
+"""The ``ridesafe`` command line (SPEC section 3.4).
+
+Local commands (``simulate``, ``threshold``, ``mapping``) validate the JSON
+with the service's request models, then run the solver in this process;
+``serve`` runs the API and a worker; ``submit`` goes through the API;
+``demo`` does both for a first look. Exit codes: 0 ok, 2 bad input (the
+message names the field), 1 a simulation or service failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ValidationError
+
+from app.core.config import get_settings
+from worker.schemas import ScenarioIn, ThresholdSearchIn, scenario_payload
+
+OK, FAILED, BAD_INPUT = 0, 1, 2
+
+
+class CliError(Exception):
+    def __init__(self, message: str, code: int) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+def read_request(path: str, model: type[BaseModel]) -> dict[str, Any]:
+    """Read and validate a request file; CliError(2) naming the first bad field."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as exc:
+        raise CliError(f"{path}: {exc}", BAD_INPUT) from exc
+    try:
+        return scenario_payload(model.model_validate(data))  # type: ignore[arg-type]
+    except ValidationError as exc:
+        from app.main import describe
+
+        lines = [f"{e['field']}: {e['msg']}" for e in map(describe, exc.errors())]
+        raise CliError(f"{path}: " + "; ".join(lines), BAD_INPUT) from exc
+
+
+def progress_printer(stream: Any = sys.stderr) -> Callable[[float], None] | None:
+    """A progress callback drawing a percentage on a terminal; None when piped."""
+    if not stream.isatty():
+        return None
+
+    def show(fraction: float) -> None:
+        stream.write(f"\r  {fraction:6.1%}")
+        stream.flush()
+        if fraction >= 1.0:
+            stream.write("\n")
+
+    return show
+
+
+def _fmt(value: Any, unit: str = "", digits: int = 3) -> str:
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return f"{value:.{digits}g}{unit}"
+    return "-" if value is None else str(value)
+
+
+def simulation_summary(result: dict[str, Any]) -> str:
+    s = result["summary"]
+    verdict = "SAFE" if s.get("safe") else "NOT SAFE"
+    return "\n".join([
+        f"verdict: {verdict} (governing: {s.get('governing')})",
+        f"wheel-load reduction rate max: {_fmt(s.get('wheel_load_reduction_rate_max'))}",
+        f"wheel-rail force: {_fmt(s.get('wheel_rail_force_min_kN'), ' kN')} .. "
+        f"{_fmt(s.get('wheel_rail_force_max_kN'), ' kN')} "
+        f"(static {_fmt(s.get('static_wheel_load_kN'), ' kN')})",
+        f"car-body acceleration max: {_fmt(s.get('carbody_acc_max_ms2'), ' m/s2')}, "
+        f"Sperling index: {_fmt(s.get('sperling_index'))}",
+        f"rail displacement max: {_fmt(s.get('rail_displacement_max_mm'), ' mm')}",
+    ])
+
+
+def threshold_summary(result: dict[str, Any]) -> str:
+    lines = ["kind     pier  speed_kmh  transition_m  threshold_mm  governing"]
+    for row in result.get("rows", []):
+        lines.append(f"{row.get('kind', ''):8} {_fmt(row.get('pier')):>4}  "
+                     f"{_fmt(row.get('speed_kmh')):>9}  {_fmt(row.get('transition_length_m')):>12}"
+                     f"  {_fmt(row.get('threshold_mm')):>12}  {row.get('governing') or '-'}")
+    return "\n".join(lines)
+
+
+def mapping_summary(result: dict[str, Any]) -> str:
+    s = result["summary"]
+    return "\n".join([
+        f"rail settlement max: {_fmt(s.get('rail_down_max_mm'), ' mm')} down, "
+        f"{_fmt(s.get('rail_up_max_mm'), ' mm')} up",
+        f"fastener force change max: {_fmt(s.get('fastener_tension_max_N'), ' N')} tension, "
+        f"{_fmt(s.get('fastener_compression_max_N'), ' N')} compression",
+        f"separated interlayer springs: {s.get('separated_springs')}",
+    ])
+
+
+def emit(result: dict[str, Any], out: str | None, summary: Callable[[dict[str, Any]], str]) -> None:
+    if out:
+        Path(out).write_text(json.dumps(result, indent=1))
+    else:
+        print(summary(result))
+
+
+def run_solver(call: Callable[[], dict[str, Any]]) -> dict[str, Any]:
+    """Call the solver; its errors become CliError (2 for bad input, 1 otherwise)."""
+    from solver.errors import InvalidModelError, SimulationError
+
+    try:
+        return call()
+    except InvalidModelError as exc:
+        raise CliError(f"{exc.code}: {exc.message}", BAD_INPUT) from exc
+    except SimulationError as exc:
+        raise CliError(f"{exc.code}: {exc.message}", FAILED) from exc
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    payload = read_request(args.scenario, ScenarioIn)
+    from solver.scenario import scenario_from_dict
+    from solver.simulate import simulate
+
+    result = run_solver(lambda: simulate(scenario_from_dict(payload), progress_printer()))
+    emit(result, args.output, simulation_summary)
+    return OK
+
+
+def cmd_threshold(args: argparse.Namespace) -> int:
+    payload = read_request(args.search, ThresholdSearchIn)
+    from solver.scenario import threshold_search_from_dict
+    from solver.threshold import run_threshold_search
+
+    result = run_solver(lambda: run_threshold_search(threshold_search_from_dict(payload),
+                                                     progress_printer()))
+    emit(result, args.output, threshold_summary)
+    return OK
+
+
+def cmd_mapping(args: argparse.Namespace) -> int:
+    payload = read_request(args.scenario, ScenarioIn)
+    from solver.mapping import mapping_from_scenario
+    from solver.scenario import scenario_from_dict
+
+    result = run_solver(lambda: mapping_from_scenario(scenario_from_dict(payload)))
+    emit(result, args.output, mapping_summary)
+    return OK
+
+
+def worker_command(concurrency: int, loglevel: str = "WARNING") -> list[str]:
+    return [sys.executable, "-m", "celery", "-A", "worker.celery_app", "worker",
+            "--pool=prefork", f"--concurrency={concurrency}", f"--loglevel={loglevel}"]
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    """The API in this process and (unless --no-worker) a worker process beside it."""
+    import uvicorn
+
+    settings = get_settings()
+    where = settings.redis_url or f"embedded default, data in {settings.data_dir}"
+    print(f"RideSafe on http://{args.host}:{args.port} (docs at /docs) - {where}",
+          file=sys.stderr)
+    worker = None if args.no_worker else subprocess.Popen(worker_command(args.workers))
+    try:
+        uvicorn.run("app.main:app", host=args.host, port=args.port, log_level="warning")
+    finally:
+        if worker is not None:
+            worker.terminate()
+            try:
+                worker.wait(20)
+            except subprocess.TimeoutExpired:
+                worker.kill()
+    return OK
+
+
+def submit_and_wait(base_url: str, payload: dict[str, Any], *, threshold: bool, wait: bool,
+                    api_key: str | None, timeout_s: float | None) -> dict[str, Any]:
+    """Submit through the API; with ``wait``, follow progress and return the result."""
+    from app.client import ClientError, JobFailed, RideSafeClient
+    from app.client import ValidationError as Rejected
+
+    try:
+        with RideSafeClient(base_url, api_key=api_key) as client:
+            submit = client.submit_threshold_search if threshold else client.submit_simulation
+            job_id = submit(payload)
+            if not wait:
+                return {"id": job_id, "status": "queued"}
+            client.wait(job_id, progress=progress_printer(), timeout_s=timeout_s)
+            return client.result(job_id)
+    except Rejected as exc:
+        raise CliError(exc.message, BAD_INPUT) from exc
+    except JobFailed as exc:
+        code = BAD_INPUT if exc.code == "invalid_model" else FAILED
+        raise CliError(f"{exc.code}: {exc.message}", code) from exc
+    except ClientError as exc:
+        raise CliError(exc.message, FAILED) from exc
+
+
+def cmd_submit(args: argparse.Namespace) -> int:
+    model = ThresholdSearchIn if args.threshold else ScenarioIn
+    payload = read_request(args.request, model)
+    result = submit_and_wait(args.url, payload, threshold=args.threshold, wait=args.wait,
+                             api_key=args.api_key or os.environ.get("RIDESAFE_API_KEY"),
+                             timeout_s=args.timeout)
+    if not args.wait:
+        print(result["id"])
+        return OK
+    emit(result, args.output, threshold_summary if args.threshold else simulation_summary)
+    return OK
+
+
+def example_path(name: str) -> Path:
+    path = get_settings().examples_dir / f"{name}.json"
+    if not path.exists():
+        known = ", ".join(p.stem for p in sorted(get_settings().examples_dir.glob("*.json")))
+        raise CliError(f"no example {name!r} (known: {known or 'none'})", BAD_INPUT)
+    return path
+
+
+def cmd_example(args: argparse.Namespace) -> int:
+    """List the examples, or print / write one of them."""
+    if args.name is None:
+        for path in sorted(get_settings().examples_dir.glob("*.json")):
+            print(path.stem)
+        return OK
+    text = example_path(args.name).read_text()
+    if args.output:
+        Path(args.output).write_text(text)
+    else:
+        print(text, end="")
+    return OK
+
+
+# The reference case of the seed (CRH380A at 350 km/h, 5 x 32 m bridge, 20 m transition)
+# with the abutment pier settled by 10 mm; time histories left out of the answer.
+DEMO_SCENARIO = {"speed_kmh": 350, "settlement": {"kind": "pier", "pier": 6, "amplitude_mm": 10},
+                 "outputs": {"time_histories": False}}
+
+
+def wait_ready(base_url: str, timeout_s: float) -> None:
+    import httpx
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            if httpx.get(f"{base_url}/readyz", timeout=2).status_code == 200:
+                return
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.3)
+    raise CliError(f"the service at {base_url} did not become ready in {timeout_s:g} s", FAILED)
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """Start ``ridesafe serve``, submit a first scenario through the API, print its verdict."""
+    import signal
+    import socket
+
+    if args.example:
+        payload = read_request(str(example_path(args.example)), ScenarioIn)
+    else:
+        payload = scenario_payload(ScenarioIn.model_validate(DEMO_SCENARIO))
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", args.port or 0))
+        port = sock.getsockname()[1]
+    base_url = f"http://127.0.0.1:{port}"
+    server = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port)],
+                              start_new_session=True)
+    try:
+        wait_ready(base_url, 90)
+        print(f"service ready at {base_url}; submitting the scenario ...", file=sys.stderr)
+        result = submit_and_wait(base_url, payload, threshold=False, wait=True, api_key=None,
+                                 timeout_s=1800)
+        print(simulation_summary(result))
+    finally:
+        os.killpg(server.pid, signal.SIGTERM)
+        try:
+            server.wait(30)
+        except subprocess.TimeoutExpired:
+            os.killpg(server.pid, signal.SIGKILL)
+    return OK
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="ridesafe", description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    for name, target, helptext in [
+        ("simulate", "scenario", "run one simulation here"),
+        ("threshold", "search", "run a settlement-threshold search here"),
+        ("mapping", "scenario", "settlement -> rail deformation (static), here"),
+    ]:
+        cmd = sub.add_parser(name, help=helptext)
+        cmd.add_argument(target, help="request JSON file")
+        cmd.add_argument("-o", "--output", help="write the result JSON here")
+    serve = sub.add_parser("serve", help="run the API and a worker")
+    serve.add_argument("--host", default="127.0.0.1")
+    serve.add_argument("--port", type=int, default=8000)
+    serve.add_argument("--workers", type=int, default=1, help="worker processes")
+    serve.add_argument("--no-worker", action="store_true", help="the API only")
+    submit = sub.add_parser("submit", help="submit a request through the API")
+    submit.add_argument("request", help="scenario (or, with --threshold, search) JSON file")
+    submit.add_argument("--threshold", action="store_true", help="a threshold search")
+    submit.add_argument("--wait", action="store_true", help="wait and fetch the result")
+    submit.add_argument("--url", default="http://127.0.0.1:8000")
+    submit.add_argument("--api-key", help="default: $RIDESAFE_API_KEY")
+    submit.add_argument("--timeout", type=float, default=None, help="give up after s")
+    submit.add_argument("-o", "--output", help="write the result JSON here")
+    example = sub.add_parser("example", help="list examples, or print one")
+    example.add_argument("name", nargs="?")
+    example.add_argument("-o", "--output")
+    demo = sub.add_parser("demo", help="start the service, run a first example, print its verdict")
+    demo.add_argument("--example", default=None, help="example name (default: built-in)")
+    demo.add_argument("--port", type=int, default=None)
+    return p
+
+
+COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
+    "simulate": cmd_simulate, "threshold": cmd_threshold, "mapping": cmd_mapping,
+    "serve": cmd_serve, "submit": cmd_submit, "example": cmd_example, "demo": cmd_demo,
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except CliError as exc:
+        print(f"ridesafe {args.command}: {exc}", file=sys.stderr)
+        return exc.code
+    except KeyboardInterrupt:
+        return FAILED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

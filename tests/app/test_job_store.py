@@ -1,0 +1,109 @@
+"""Job records on disk and in the real Redis (db 15): the same behaviour from both."""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+
+import pytest
+
+from app.jobs import ACTIVE, FileJobStore, RedisJobStore
+
+
+@pytest.fixture(params=["file", "redis"])
+def store(request, tmp_path):
+    if request.param == "file":
+        return FileJobStore(tmp_path, ttl_s=3600)
+    return RedisJobStore(request.getfixturevalue("redis_url"), ttl_s=3600)
+
+
+def record(job_id="abc123", status="queued"):
+    return {"id": job_id, "kind": "simulation", "owner": None, "status": status,
+            "progress": 0.0, "error": None, "created_at": 1.0, "updated_at": 1.0}
+
+
+def test_a_created_record_reads_back_and_unknown_ids_are_none(store):
+    store.create(record())
+    assert store.get("abc123")["status"] == "queued"
+    assert store.get("feedbeef") is None
+    assert store.get_result("abc123") is None
+
+
+def test_transition_is_conditional_on_the_current_status(store):
+    store.create(record())
+    assert store.transition("abc123", ACTIVE, status="running", progress=0.5)
+    assert store.transition("abc123", ACTIVE, status="cancelled")
+    assert not store.transition("abc123", ACTIVE, status="succeeded", progress=1.0)
+    got = store.get("abc123")
+    assert (got["status"], got["progress"]) == ("cancelled", 0.5)
+    assert got["updated_at"] > 1.0
+    assert not store.transition("feedbeef", None, status="running")
+
+
+def test_concurrent_transitions_lose_no_update(store):
+    store.create(record())
+
+    def bump(name):
+        for i in range(20):
+            assert store.transition("abc123", ACTIVE, **{f"{name}{i}": i})
+
+    threads = [threading.Thread(target=bump, args=(n,)) for n in "ab"]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    got = store.get("abc123")
+    assert all(got[f"{n}{i}"] == i for n in "ab" for i in range(20))
+
+
+def test_results_and_runs_are_stored_idempotently(store):
+    store.create(record())
+    store.set_result("abc123", {"summary": {"safe": True}})
+    assert store.get_result("abc123") == {"summary": {"safe": True}}
+    assert store.add_unit("abc123", 1, {"row": 1}) == 1
+    assert store.add_unit("abc123", 0, {"row": 0}) == 2
+    assert store.add_unit("abc123", 1, {"row": 1}) == 2  # a redelivered run counts once
+    assert store.units("abc123") == {0: {"row": 0}, 1: {"row": 1}}
+
+
+def test_claim_succeeds_once(store):
+    store.create(record())
+    assert store.claim("abc123", "combine")
+    assert not store.claim("abc123", "combine")
+    assert store.claim("abc123", "other")
+
+
+def test_heartbeats_mark_workers_alive_until_they_go_quiet(store):
+    assert store.live_workers(5.0) == []
+    store.beat("w1@host.1")
+    assert store.live_workers(5.0) == ["w1@host.1"]
+    time.sleep(0.05)
+    assert store.live_workers(0.01) == []
+    store.beat("w1@host.1")
+    store.forget_worker("w1@host.1")
+    assert store.live_workers(5.0) == []
+    assert store.ping()
+
+
+def test_redis_records_expire(redis_url):
+    store = RedisJobStore(redis_url, ttl_s=100)
+    store.create(record())
+    store.add_unit("abc123", 0, {"row": 0})
+    assert 0 < store.redis.ttl("ridesafe:job:abc123") <= 100
+    assert 0 < store.redis.ttl("ridesafe:units:abc123") <= 100
+
+
+def test_file_records_expire_and_are_purged(tmp_path):
+    store = FileJobStore(tmp_path, ttl_s=60)
+    store.create(record())
+    old = time.time() - 120
+    os.utime(tmp_path / "jobs" / "abc123" / "record.json", (old, old))
+    assert store.get("abc123") is None
+    store.create(record("def456"))
+    assert not (tmp_path / "jobs" / "abc123").exists()
+
+
+def test_file_store_refuses_path_like_ids(tmp_path):
+    with pytest.raises(ValueError):
+        FileJobStore(tmp_path, 60).get("../etc")

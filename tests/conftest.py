@@ -1,0 +1,153 @@
+"""Shared fixtures: the real Redis (db 15 only), and real worker / API processes.
+
+Integration tests start ``celery -A worker.celery_app worker`` and
+``uvicorn app.main:app`` as child processes with ``RIDESAFE_*`` settings in
+their environment, either on Redis db 15 or on the embedded default in a
+temporary data directory. Every process is stopped by its fixture.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import uuid
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+import redis
+
+REDIS_TEST_URL = os.environ.get("RIDESAFE_TEST_REDIS_URL", "redis://127.0.0.1:6379/15")
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def wait_for(predicate: Callable[[], Any], timeout_s: float, what: str, poll_s: float = 0.1) -> Any:
+    """Poll ``predicate`` until it returns something truthy; fail the test after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(poll_s)
+    pytest.fail(f"timed out after {timeout_s} s waiting for {what}")
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+@pytest.fixture
+def redis_db() -> Iterator[redis.Redis]:
+    """The test database (db 15), flushed before and after; nothing else is touched."""
+    client = redis.Redis.from_url(REDIS_TEST_URL)
+    client.flushdb()
+    yield client
+    client.flushdb()
+    client.close()
+
+
+@pytest.fixture
+def redis_url(redis_db: redis.Redis) -> str:
+    """URL of the flushed test database."""
+    return REDIS_TEST_URL
+
+
+class Processes:
+    """Child processes of one test, each with its log file; all stopped at the end."""
+
+    def __init__(self, env: dict[str, str], logs: Path) -> None:
+        self.env, self.logs = env, logs
+        self.running: list[subprocess.Popen[bytes]] = []
+
+    def start(self, name: str, *args: str) -> subprocess.Popen[bytes]:
+        log = open(self.logs / f"{name}.log", "ab")
+        proc = subprocess.Popen([sys.executable, "-m", *args], cwd=ROOT, env=self.env,
+                                stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        log.close()
+        self.running.append(proc)
+        return proc
+
+    def worker(self, pool: str = "solo") -> subprocess.Popen[bytes]:
+        name = f"w{uuid.uuid4().hex[:8]}"
+        return self.start(name, "celery", "-A", "worker.celery_app", "worker", f"--pool={pool}",
+                          "--concurrency=1", "--loglevel=INFO", f"--hostname={name}@%h",
+                          "--without-gossip", "--without-mingle")
+
+    def api(self) -> str:
+        port = free_port()
+        self.start("api", "uvicorn", "app.main:app", "--host", "127.0.0.1", "--port", str(port))
+        base = f"http://127.0.0.1:{port}"
+
+        def healthy() -> bool:
+            try:
+                return httpx.get(f"{base}/healthz", timeout=1).status_code == 200
+            except httpx.HTTPError:
+                return False
+
+        wait_for(healthy, 30, "the API to answer /healthz")
+        return base
+
+    @staticmethod
+    def stop(proc: subprocess.Popen[bytes], timeout_s: float = 10) -> None:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGTERM)
+            try:
+                proc.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(timeout_s)
+
+    def log(self) -> str:
+        return "\n".join(f"--- {p.name}\n{p.read_text(errors='replace')[-4000:]}"
+                         for p in sorted(self.logs.glob("*.log")))
+
+    def stop_all(self) -> None:
+        for proc in reversed(self.running):
+            self.stop(proc)
+
+
+def service_env(data_dir: Path, redis_url: str | None, **extra: str) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RIDESAFE_")}
+    env.update(RIDESAFE_DATA_DIR=str(data_dir), RIDESAFE_PROGRESS_INTERVAL_S="0.05",
+               RIDESAFE_WORKER_HEARTBEAT_S="0.5", RIDESAFE_WORKER_ALIVE_S="3",
+               RIDESAFE_MAPPING_TIMEOUT_S="60", PYTHONUNBUFFERED="1", **extra)
+    if redis_url:
+        env["RIDESAFE_REDIS_URL"] = redis_url
+    return env
+
+
+@pytest.fixture
+def redis_processes(tmp_path: Path, redis_db: redis.Redis,
+                    request: pytest.FixtureRequest) -> Iterator[Processes]:
+    """Processes configured for Redis db 15."""
+    procs = Processes(service_env(tmp_path / "data", REDIS_TEST_URL), tmp_path)
+    yield procs
+    procs.stop_all()
+    if request.node.rep_call.failed if hasattr(request.node, "rep_call") else False:
+        print(procs.log())
+
+
+@pytest.fixture
+def embedded_processes(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[Processes]:
+    """Processes on the embedded default (filesystem broker, file results) in tmp_path."""
+    procs = Processes(service_env(tmp_path / "data", None), tmp_path)
+    yield procs
+    procs.stop_all()
+    if request.node.rep_call.failed if hasattr(request.node, "rep_call") else False:
+        print(procs.log())
+
+
+@pytest.hookimpl(wrapper=True, tryfirst=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) -> Any:
+    """Keep each phase's report on the item, so fixtures can print logs of a failed test."""
+    report = yield
+    setattr(item, f"rep_{report.when}", report)
+    return report

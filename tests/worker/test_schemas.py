@@ -1,0 +1,58 @@
+"""The pydantic request models agree with the solver's scenario dataclasses."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+from pydantic import ValidationError
+
+from solver import scenario as sc
+from solver.scenario import Scenario, ThresholdSearchSpec, scenario_from_dict, to_dict
+from worker.schemas import ScenarioIn, ThresholdSearchIn, scenario_payload
+
+PAIRS = [("VehicleSpec", "VehicleIn"), ("TrainSpec", "TrainIn"), ("BridgeSpec", "BridgeIn"),
+         ("TransitionSpec", "TransitionIn"), ("LineSpec", "LineIn"),
+         ("SettlementSpec", "SettlementIn"), ("IrregularitySpec", "IrregularityIn"),
+         ("RunSpec", "RunIn"), ("SolverSpec", "SolverIn"), ("OutputSpec", "OutputIn"),
+         ("Scenario", "ScenarioIn"), ("ThresholdSearchSpec", "ThresholdSearchIn")]
+
+
+def test_defaults_agree_with_the_solver():
+    assert ScenarioIn().model_dump(mode="json") == to_dict(Scenario())
+    assert ThresholdSearchIn().model_dump(mode="json") == to_dict(ThresholdSearchSpec())
+
+
+@pytest.mark.parametrize(("spec", "model"), PAIRS)
+def test_fields_mirror_the_solver_field_for_field(spec, model):
+    import worker.schemas as ws
+
+    assert list(getattr(ws, model).model_fields) == [
+        f.name for f in dataclasses.fields(getattr(sc, spec))]
+
+
+def test_a_validated_payload_reads_into_the_solver_unchanged():
+    body = {"speed_kmh": 300, "settlement": {"kind": "pier", "pier": 6, "amplitude_mm": 10},
+            "irregularity": {"kind": "harmonic", "wavelength_m": 20, "amplitude_mm": 2},
+            "limits": {"standard": "TB10621-2014", "filter_order": 4}}
+    payload = scenario_payload(ScenarioIn.model_validate(body))
+    assert to_dict(scenario_from_dict(payload)) == payload
+
+
+@pytest.mark.parametrize("body", [
+    {"speed_kmh": 0.5}, {"speed_kmh": 501}, {"solver": {"dt_s": 0}}, {"train": {"cars": 0}},
+    {"settlement": {"kind": "pier", "pier": 6, "amplitude_mm": -0.1}},
+    {"settlement": {"kind": "bending"}}, {"settlement": {"kind": "profile"}},
+    {"irregularity": {"kind": "psd"}}, {"irregularity": {"kind": "measured"}},
+    {"line": {"subgrade_length_m": 0}}, {"unknown": 1}, {"speed_kmh": float("nan")},
+    {"run": {"start_m": float("inf")}}, {"outputs": {"time_histories": "yes"}},
+])
+def test_out_of_envelope_scenarios_are_refused(body):
+    with pytest.raises(ValidationError):
+        ScenarioIn.model_validate(body)
+
+
+def test_a_search_settlement_names_no_amplitude_but_a_pier_needs_its_pier():
+    ThresholdSearchIn.model_validate({"settlements": [{"kind": "bending"}]})
+    with pytest.raises(ValidationError, match="pier is required"):
+        ThresholdSearchIn.model_validate({"settlements": [{"kind": "pier"}]})

@@ -1,0 +1,106 @@
+"""The task adapters, called directly with a real file job store (no broker)."""
+
+from __future__ import annotations
+
+import pytest
+
+from app.jobs import FileJobStore
+from solver.errors import DivergenceError, InvalidModelError
+from worker.tasks import JobCancelled, ProgressReporter, guarded, run_job
+
+
+@pytest.fixture
+def store(tmp_path):
+    s = FileJobStore(tmp_path, ttl_s=3600)
+    s.create({"id": "job1", "kind": "simulation", "owner": None, "status": "queued",
+              "progress": 0.0, "error": None, "created_at": 0.0, "updated_at": 0.0})
+    return s
+
+
+def reporter(store, interval_s=0.0, **kw):
+    return ProgressReporter(store, "job1", interval_s, **kw)
+
+
+def test_a_successful_run_stores_its_result_then_succeeds(store):
+    seen = []
+
+    def work(progress):
+        progress(0.25)
+        seen.append(store.get("job1")["status"])
+        return {"summary": {"safe": True}}
+
+    assert run_job(store, "job1", work, reporter(store)) == "succeeded"
+    assert seen == ["running"]
+    assert store.get("job1")["status"] == "succeeded" and store.get("job1")["progress"] == 1.0
+    assert store.get_result("job1") == {"summary": {"safe": True}}
+
+
+def test_a_simulation_error_is_a_structured_failure_not_an_exception(store):
+    def work(progress):
+        raise DivergenceError("state not finite at t = 0.12 s", time_s=0.12, step=1200)
+
+    assert run_job(store, "job1", work, reporter(store)) == "failed"
+    assert store.get("job1")["error"] == {"code": "diverged", "field": None,
+                                          "message": "state not finite at t = 0.12 s"}
+
+
+def test_an_invalid_model_names_its_field(store):
+    def work(progress):
+        raise InvalidModelError("settlement.pier: 9 is beyond the abutment (6)",
+                                field="settlement.pier")
+
+    run_job(store, "job1", work, reporter(store))
+    assert store.get("job1")["error"]["field"] == "settlement.pier"
+
+
+def test_a_bug_is_recorded_and_still_raises(store):
+    def work(progress):
+        raise KeyError("wheel_rail_force")
+
+    with pytest.raises(KeyError):
+        run_job(store, "job1", work, reporter(store))
+    error = store.get("job1")["error"]
+    assert error["code"] == "internal_error" and "KeyError" in error["message"]
+
+
+def test_a_cancelled_job_is_skipped_and_a_running_one_stops_at_its_next_report(store):
+    store.transition("job1", None, status="cancelled")
+    assert run_job(store, "job1", lambda p: {"never": True}, reporter(store)) == "skipped"
+    store.transition("job1", None, status="queued")
+    calls = []
+
+    def work(progress):
+        for i in range(10):
+            progress(i / 10)
+            calls.append(i)
+            if i == 2:
+                store.transition("job1", None, status="cancelled")
+        return {"never": True}
+
+    assert run_job(store, "job1", work, reporter(store)) == "cancelled"
+    assert calls == [0, 1, 2] and store.get_result("job1") is None
+    assert store.get("job1")["status"] == "cancelled"
+
+
+def test_progress_is_throttled_and_clamped(store):
+    store.transition("job1", None, status="running")
+    fast = reporter(store, interval_s=3600)
+    for i in range(100):
+        fast(i / 100)
+    assert fast.writes == 1 and store.get("job1")["progress"] == 0.0
+    every = reporter(store)
+    every(1.7)
+    assert store.get("job1")["progress"] == 1.0
+
+
+def test_a_check_only_reporter_leaves_progress_alone(store):
+    store.transition("job1", None, status="running", progress=0.5)
+    reporter(store, write=False)(0.9)
+    assert store.get("job1")["progress"] == 0.5
+    store.transition("job1", None, status="cancelled")
+    with pytest.raises(JobCancelled):
+        reporter(store, write=False)(0.95)
+
+
+def test_guarded_returns_the_value_of_a_clean_call(store):
+    assert guarded(store, "job1", lambda: 42) == ("ok", 42)
