@@ -1,0 +1,247 @@
+// The RideSafe dashboard: wires the form, the job list and the result views together.
+
+import { ApiError, api, getApiKey, setApiKey } from "./api.js";
+import { download, resultCsv } from "./csv.js";
+import { ScenarioForm, clone } from "./form.js";
+import { JobList } from "./jobs.js";
+import { purgePlots } from "./plots.js";
+import { renderMapping, renderSimulation, renderThreshold } from "./results.js";
+
+const $ = (sel) => document.querySelector(sel);
+const SUBMIT_TEXT = { simulation: "Run simulation", threshold: "Start threshold search", mapping: "Compute mapping" };
+
+const state = { examples: [], current: null, results: new Map() };
+
+// ---- examples and presets -----------------------------------------------------------
+
+/** Which endpoint a request belongs to: a search has "base"/"speeds_kmh". */
+function modeOf(body, hint) {
+  if (hint && /threshold|search/.test(hint)) return "threshold";
+  if (hint && /mapping/.test(hint)) return "mapping";
+  return body && (body.base || body.speeds_kmh) ? "threshold" : "simulation";
+}
+
+/** GET /v1/examples as [{name, title, description, mode, body}], whatever its exact wrapping. */
+export function normaliseExamples(data) {
+  let list = data;
+  if (data && !Array.isArray(data)) {
+    list = Array.isArray(data.examples) ? data.examples : Object.entries(data).map(([name, v]) => ({ name, ...v }));
+  }
+  return (list || []).map((ex, i) => {
+    const body = ex.scenario ?? ex.request ?? ex.body ?? ex.search ?? ex.payload ?? ex;
+    const hint = [ex.kind, ex.endpoint, ex.type].filter(Boolean).join(" ");
+    return {
+      name: String(ex.name ?? ex.id ?? `example-${i + 1}`),
+      title: ex.title ?? ex.label ?? ex.name ?? `Example ${i + 1}`,
+      description: ex.description ?? ex.summary ?? "",
+      mode: modeOf(body, hint),
+      body,
+    };
+  });
+}
+
+function presetNames(data) {
+  if (Array.isArray(data)) return data.map((p) => (typeof p === "string" ? p : p.name ?? p.preset ?? p.id));
+  if (data && Array.isArray(data.presets)) return presetNames(data.presets);
+  return data && typeof data === "object" ? Object.keys(data) : [];
+}
+
+async function loadCatalogue() {
+  const presetSel = $("#f-vehicle-preset");
+  presetSel.replaceChildren(new Option("default", ""));
+  try {
+    for (const name of presetNames(await api.presets())) presetSel.append(new Option(name, name));
+  } catch (err) {
+    showFormError(`vehicle presets: ${err.message}`);
+  }
+  const exSel = $("#example-select");
+  exSel.replaceChildren(new Option("— default scenario —", ""));
+  try {
+    state.examples = normaliseExamples(await api.examples());
+    for (const ex of state.examples) exSel.append(new Option(`${ex.title}${ex.mode === "threshold" ? " (threshold)" : ""}`, ex.name));
+  } catch (err) {
+    showFormError(`examples: ${err.message}`);
+  }
+  presetSel.value = form.scenarioBase.vehicle?.preset ?? ""; // options arrived after the form was filled
+  syncJson();
+}
+
+function chooseExample(name) {
+  const ex = state.examples.find((e) => e.name === name);
+  $("#example-note").textContent = ex ? ex.description : "";
+  const body = ex ? clone(ex.body) : {};
+  setMode(ex ? ex.mode : form.mode, false);
+  form.load(body, form.mode);
+}
+
+// ---- form ---------------------------------------------------------------------------
+
+function showFormError(text) {
+  const box = $("#form-error");
+  box.textContent = text;
+  box.hidden = !text;
+}
+
+function setMode(mode, notify = true) {
+  for (const t of document.querySelectorAll(".tab")) t.classList.toggle("active", t.dataset.mode === mode);
+  $("#submit").textContent = SUBMIT_TEXT[mode];
+  if (notify) form.setMode(mode);
+  else form.mode = mode;
+}
+
+function syncJson() {
+  $("#json-text").value = JSON.stringify(form.build(), null, 2);
+  $("#json-error").textContent = "";
+}
+
+function applyJson() {
+  try {
+    const body = JSON.parse($("#json-text").value);
+    form.load(body, body.base || body.speeds_kmh ? "threshold" : form.mode === "threshold" ? "simulation" : form.mode);
+    setMode(form.mode, false);
+  } catch (err) {
+    $("#json-error").textContent = `not valid JSON: ${err.message}`;
+  }
+}
+
+function label(mode, body) {
+  const s = mode === "threshold" ? body.base || {} : body;
+  const ex = $("#example-select").selectedOptions[0];
+  const title = ex && ex.value ? ex.textContent : "custom";
+  if (mode === "threshold") return `${title}: ${(body.speeds_kmh || ["default speeds"]).join("/")} km/h`;
+  const st = s.settlement || {};
+  const settle = st.kind && st.kind !== "none" ? `, ${st.kind}${st.pier ? " " + st.pier : ""} ${st.amplitude_mm ?? ""} mm` : "";
+  return `${title}: ${s.speed_kmh ?? "default"} km/h${settle}`;
+}
+
+async function submit(event) {
+  event.preventDefault();
+  showFormError("");
+  form.clearErrors();
+  const mode = form.mode;
+  const body = form.build();
+  const button = $("#submit");
+  button.disabled = true;
+  try {
+    if (mode === "mapping") {
+      const result = await api.mapping(body);
+      const job = { id: `mapping-${Date.now()}`, kind: "mapping", label: label(mode, body), status: "succeeded", progress: 1 };
+      jobs.add(job);
+      state.results.set(job.id, result);
+      openResult(job);
+    } else {
+      const created = await api.submit(mode, body);
+      const job = { id: created.id, kind: mode, label: label(mode, body), status: created.status || "queued", follow: true };
+      for (const j of jobs.jobs) j.follow = false;
+      jobs.add(job);
+    }
+  } catch (err) {
+    reportSubmitError(err);
+  } finally {
+    button.disabled = false;
+  }
+}
+
+function reportSubmitError(err) {
+  if (err instanceof ApiError && err.status === 422 && err.fields.length) {
+    const rest = form.showErrors(err.fields);
+    if (rest.length) showFormError(rest.map((e) => `${e.loc.filter((s) => s !== "body").join(".")}: ${e.msg}`).join("\n"));
+  } else {
+    showFormError(err.message);
+  }
+}
+
+// ---- results ------------------------------------------------------------------------
+
+async function openResult(job, partial = false) {
+  jobs.select(job.id);
+  let result = partial ? job.partial : state.results.get(job.id);
+  try {
+    if (!result) {
+      result = await api.result(job.kind, job.id);
+      if (!partial) state.results.set(job.id, result);
+    }
+  } catch (err) {
+    job.note = err.message;
+    jobs.render();
+    return;
+  }
+  state.current = { job, result, partial };
+  renderCurrent();
+}
+
+function renderCurrent() {
+  const { job, result, partial } = state.current;
+  const panel = $("#result");
+  const body = $("#result-body");
+  purgePlots(body);
+  body.replaceChildren();
+  panel.hidden = false;
+  panel.dataset.kind = job.kind;
+  $("#result-title").textContent = job.label;
+  $("#axis-select").parentElement.hidden = job.kind !== "simulation";
+  if (job.kind === "simulation") renderSimulation(body, result, $("#axis-select").value);
+  else if (job.kind === "mapping") renderMapping(body, result);
+  else renderThreshold(body, result, partial);
+  panel.dataset.rendered = job.id;
+}
+
+function fileStem() {
+  const { job } = state.current;
+  return `ridesafe-${job.kind}-${String(job.id).slice(0, 8)}`;
+}
+
+// ---- start --------------------------------------------------------------------------
+
+async function checkService() {
+  const pill = $("#service-state");
+  try {
+    const r = await api.ready();
+    pill.textContent = "service ready";
+    pill.className = "pill ok";
+    pill.title = JSON.stringify(r);
+  } catch (err) {
+    pill.textContent = err.status ? "service not ready" : "service unreachable";
+    pill.className = "pill bad";
+    pill.title = err.message;
+  }
+}
+
+const form = new ScenarioForm($("#scenario-form"), { onChange: syncJson });
+const jobs = new JobList($("#job-list"), $("#jobs-empty"), {
+  onOpen: (job) => openResult(job, job.status !== "succeeded"),
+  onProgress: (job) => {
+    const cur = state.current;
+    if (cur && cur.partial && cur.job.id === job.id && job.partial) {
+      cur.result = job.partial;
+      renderCurrent();
+    }
+  },
+  onFinished: (job) => {
+    if (job.follow && job.status === "succeeded") openResult(job);
+  },
+});
+
+for (const tab of document.querySelectorAll(".tab")) tab.addEventListener("click", () => setMode(tab.dataset.mode));
+$("#scenario-form").addEventListener("submit", submit);
+$("#reset").addEventListener("click", () => { $("#example-select").value = ""; chooseExample(""); });
+$("#example-select").addEventListener("change", (e) => chooseExample(e.target.value));
+$("#json-apply").addEventListener("click", applyJson);
+$("#jobs-clear").addEventListener("click", () => jobs.clearFinished());
+$("#axis-select").addEventListener("change", () => state.current && renderCurrent());
+$("#dl-json").addEventListener("click", () => state.current &&
+  download(`${fileStem()}.json`, JSON.stringify(state.current.result, null, 2), "application/json"));
+$("#dl-csv").addEventListener("click", () => state.current &&
+  download(`${fileStem()}.csv`, resultCsv(state.current.job.kind, state.current.result), "text/csv"));
+$("#api-key").value = getApiKey();
+$("#key-form").addEventListener("submit", (e) => {
+  e.preventDefault();
+  setApiKey($("#api-key").value.trim());
+  checkService();
+  loadCatalogue();
+});
+
+setMode("simulation");
+form.load({}, "simulation");
+checkService();
+loadCatalogue();

@@ -1,0 +1,127 @@
+// Thin helpers over the bundled Plotly (vendor/plotly-cartesian.min.js, window.Plotly):
+// every axis is titled with its unit, every hover label shows values with units.
+
+const CONFIG = {
+  responsive: true,
+  displaylogo: false,
+  modeBarButtonsToRemove: ["lasso2d", "select2d"],
+  toImageButtonOptions: { format: "png", scale: 2 },
+};
+
+const COLORS = ["#1f5f99", "#d1495b", "#2e933c", "#edae49", "#6c4f99", "#00798c", "#8d6346", "#555555"];
+
+export const color = (i) => COLORS[i % COLORS.length];
+
+/** Unit of a contract name from its suffix (SPEC: names that cross a boundary carry units). */
+export function unitOf(name) {
+  const table = [
+    ["_kN", "kN"], ["_N", "N"], ["_mm", "mm"], ["_ms2", "m/s²"], ["_kmh", "km/h"], ["_hz", "Hz"],
+    ["_m", "m"], ["_s", "s"],
+  ];
+  for (const [suffix, unit] of table) if (name.endsWith(suffix)) return unit;
+  return "";
+}
+
+/** A readable label from a contract name: "carbody_acc_max_ms2" -> "carbody acc max". */
+export function labelOf(name) {
+  const unit = unitOf(name);
+  const bare = unit ? name.slice(0, name.lastIndexOf("_")) : name;
+  return bare.replaceAll("_", " ");
+}
+
+export const axisTitle = (label, unit) => (unit ? `${label} (${unit})` : label);
+
+function layout(xTitle, yTitle, extra = {}) {
+  return {
+    margin: { l: 62, r: 16, t: 34, b: 46 },
+    xaxis: { title: { text: xTitle }, zeroline: false, automargin: true },
+    yaxis: { title: { text: yTitle }, zeroline: false, automargin: true },
+    legend: { orientation: "h", x: 0, y: 1.12, font: { size: 11 } },
+    hoverlabel: { namelength: -1 },
+    font: { family: "system-ui, DejaVu Sans, sans-serif", size: 12 },
+    paper_bgcolor: "#fff",
+    plot_bgcolor: "#fff",
+    ...extra,
+  };
+}
+
+// Plotly's "responsive" follows the window only; follow each plot's own box too.
+const resizer = new ResizeObserver((entries) => {
+  for (const e of entries) {
+    const el = e.target;
+    if (el.isConnected && e.contentRect.width > 0 && el.classList.contains("js-plotly-plot")) {
+      Promise.resolve(window.Plotly.Plots.resize(el)).catch(() => {});
+    }
+  }
+});
+
+/** Free the plots under root before it is emptied. */
+export function purgePlots(root) {
+  for (const el of root.querySelectorAll(".js-plotly-plot")) {
+    resizer.unobserve(el);
+    window.Plotly.purge(el);
+  }
+}
+
+/** A box with a title and a plot element in `parent`; returns the plot element. */
+export function plotBox(parent, id, title, wide = false) {
+  const box = document.createElement("div");
+  box.className = wide ? "plot-box wide" : "plot-box";
+  const h = document.createElement("h3");
+  h.textContent = title;
+  const el = document.createElement("div");
+  el.className = "plot";
+  el.id = id;
+  box.append(h, el);
+  parent.append(box);
+  resizer.observe(el);
+  return el;
+}
+
+/**
+ * Line plot. series: [{x, y, name, dash?, mode?, symbol?, color?, hover?}] with x/y arrays;
+ * ax: {x: [label, unit], y: [label, unit]}.
+ */
+export function linePlot(el, series, ax, extraLayout = {}) {
+  const [xl, xu] = ax.x;
+  const [yl, yu] = ax.y;
+  const traces = series.map((s, i) => ({
+    type: "scatter",
+    mode: s.mode || "lines",
+    x: s.x,
+    y: s.y,
+    name: s.name,
+    legendgroup: s.group,
+    showlegend: s.showlegend,
+    text: s.text,
+    line: { width: 1.4, dash: s.dash || "solid", color: s.color || color(i) },
+    marker: { size: s.size || 7, symbol: s.symbol || "circle", color: s.markerColor || s.color || color(i) },
+    connectgaps: false,
+    hovertemplate:
+      s.hover ||
+      `<b>${s.name}</b><br>${xl}: %{x:.4~g} ${xu}<br>${yl}: %{y:.4~g} ${yu}<extra></extra>`,
+  }));
+  return window.Plotly.newPlot(el, traces, layout(axisTitle(xl, xu), axisTitle(yl, yu), extraLayout), CONFIG);
+}
+
+/**
+ * Heat map of z (rows along y, columns along x); ax: {x, y, z: [label, unit]}.
+ * z given as (n_x, n_y) is transposed to (n_y, n_x).
+ */
+export function heatmap(el, x, y, z, ax) {
+  const zz = z.length === y.length ? z : z[0].map((_, j) => z.map((row) => row[j]));
+  const [xl, xu] = ax.x;
+  const [yl, yu] = ax.y;
+  const [zl, zu] = ax.z;
+  const trace = {
+    type: "heatmap",
+    x,
+    y,
+    z: zz,
+    colorscale: ax.colorscale || "Viridis",
+    reversescale: Boolean(ax.reverse),
+    colorbar: { title: { text: axisTitle(zl, zu), side: "right" }, thickness: 14 },
+    hovertemplate: `${xl}: %{x:.4~g} ${xu}<br>${yl}: %{y:.4~g} ${yu}<br>${zl}: %{z:.4~g} ${zu}<extra></extra>`,
+  };
+  return window.Plotly.newPlot(el, [trace], layout(axisTitle(xl, xu), axisTitle(yl, yu)), CONFIG);
+}

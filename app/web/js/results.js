@@ -1,0 +1,265 @@
+// Result views (SPEC §3.2): a simulation's verdict, indices and time histories; a
+// mapping's deformation along the line; a threshold search's threshold-speed curves.
+
+import { color, heatmap, labelOf, linePlot, plotBox, unitOf } from "./plots.js";
+
+const isNum = (v) => typeof v === "number" && Number.isFinite(v);
+const is2D = (v) => Array.isArray(v) && v.length > 0 && Array.isArray(v[0]);
+
+export function fmt(v, digits = 4) {
+  if (v === null || v === undefined) return "—";
+  if (typeof v === "boolean") return v ? "yes" : "no";
+  if (!isNum(v)) return typeof v === "object" ? JSON.stringify(v) : String(v);
+  if (v !== 0 && (Math.abs(v) >= 1e5 || Math.abs(v) < 1e-3)) return v.toExponential(3);
+  return String(Number(v.toPrecision(digits)));
+}
+
+function el(tag, attrs = {}, ...children) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs)) {
+    if (k === "class") e.className = v;
+    else e.setAttribute(k, v);
+  }
+  for (const c of children) e.append(c instanceof Node ? c : document.createTextNode(String(c)));
+  return e;
+}
+
+function table(headers, rows, id) {
+  const t = el("table", id ? { id } : {});
+  t.append(el("thead", {}, el("tr", {}, ...headers.map((h) => el("th", {}, h)))));
+  const body = el("tbody");
+  for (const r of rows) {
+    const tr = el("tr");
+    for (const cell of r) {
+      if (cell && typeof cell === "object" && "text" in cell) tr.append(el("td", { class: cell.cls || "" }, cell.text));
+      else tr.append(el("td", {}, cell));
+    }
+    body.append(tr);
+  }
+  t.append(body);
+  return el("div", { class: "table-wrap" }, t);
+}
+
+/** The summary value an index key refers to ("wheel_load_reduction_rate" -> "..._max"). */
+function indexValue(summary, key) {
+  if (key in summary && typeof summary[key] !== "object") return [key, summary[key]];
+  const match = Object.keys(summary).find((k) => k.startsWith(key) && isNum(summary[k]));
+  return match ? [match, summary[match]] : [key, undefined];
+}
+
+function limitText(limit) {
+  if (isNum(limit)) return fmt(limit);
+  if (limit && typeof limit === "object") {
+    const v = limit.value ?? limit.max ?? limit.limit;
+    const op = limit.min !== undefined && limit.max === undefined ? "≥" : "≤";
+    return v === undefined && limit.min !== undefined ? `≥ ${fmt(limit.min)}` : `${op} ${fmt(v)}`;
+  }
+  return fmt(limit);
+}
+
+function verdict(summary) {
+  const safe = summary.safe !== false;
+  const gov = summary.governing ? `governing index: ${labelOf(summary.governing)}` : "";
+  return el("div", { class: `verdict ${safe ? "safe" : "unsafe"}`, id: "verdict" },
+    el("span", { class: "badge" }, safe ? "SAFE" : "NOT SAFE"),
+    el("span", {}, gov));
+}
+
+function indexTable(summary) {
+  const limits = summary.limits || {};
+  const margins = summary.margins || {};
+  const keys = [...new Set([...Object.keys(limits), ...Object.keys(margins)])];
+  const rows = keys.map((k) => {
+    const [vk, value] = indexValue(summary, k);
+    const margin = margins[k];
+    const ok = isNum(margin) ? margin >= 0 : undefined;
+    const unit = unitOf(vk);
+    return [
+      labelOf(k) + (k === summary.governing ? " (governing)" : ""),
+      `${fmt(value)}${unit ? " " + unit : ""}`,
+      `${limitText(limits[k])}${unit ? " " + unit : ""}`,
+      { text: fmt(margin), cls: ok === undefined ? "" : ok ? "ok" : "bad" },
+    ];
+  });
+  return table(["index", "value", "limit", "margin"], rows, "index-table");
+}
+
+function cards(obj, skip = []) {
+  const box = el("div", { class: "cards" });
+  for (const [k, v] of Object.entries(obj)) {
+    if (skip.includes(k) || (typeof v === "object" && v !== null)) continue;
+    const unit = unitOf(k);
+    box.append(el("div", { class: "card" }, el("div", { class: "k" }, labelOf(k) + (unit ? ` (${unit})` : "")),
+      el("div", { class: "v" }, fmt(v))));
+  }
+  return box;
+}
+
+function perWheelTable(perWheel) {
+  const keys = Object.keys(perWheel[0] || {});
+  const head = keys.map((k) => (unitOf(k) ? `${labelOf(k)} (${unitOf(k)})` : labelOf(k)));
+  return table(head, perWheel.map((w) => keys.map((k) => fmt(w[k]))), "per-wheel-table");
+}
+
+// ---- time histories ----------------------------------------------------------------
+
+const NAMED_SERIES = {
+  wheel_rail_force_kN: ["Wheel–rail force of each wheel", "force", "wheel"],
+  carbody_acc_ms2: ["Car-body vertical acceleration", "acceleration", null],
+  rail_displacement_under_wheel_mm: ["Rail displacement under each wheel (down +)", "displacement", "wheel"],
+  girder_midspan_mm: ["Girder mid-span displacement (down +)", "displacement", "span"],
+};
+
+function timeHistoryPlots(parent, th, summary, axis) {
+  const [xKey, xLabel] = axis === "t" ? ["t_s", "time"] : ["x_front_m", "front wheel position"];
+  const x = th[xKey] || th.t_s;
+  const n = x.length;
+  const names = Object.keys(th).filter((k) => !["t_s", "x_front_m"].includes(k));
+  names.sort((a, b) => (a in NAMED_SERIES ? 0 : 1) - (b in NAMED_SERIES ? 0 : 1));
+  for (const key of names) {
+    const v = th[key];
+    const rows = is2D(v) ? v : [v];
+    if (!Array.isArray(rows[0]) || rows[0].length !== n) continue;
+    const [title, yLabel, part] = NAMED_SERIES[key] || [labelOf(key), labelOf(key), "series"];
+    const series = rows.map((y, i) => ({ x, y, name: rows.length > 1 || part ? `${part} ${i + 1}` : labelOf(key) }));
+    if (key === "wheel_rail_force_kN" && isNum(summary.static_wheel_load_kN)) {
+      series.push({ x: [x[0], x[n - 1]], y: [summary.static_wheel_load_kN, summary.static_wheel_load_kN],
+        name: "static wheel load", dash: "dash", color: "#888" });
+    }
+    const down = unitOf(key) === "mm" ? { yaxis: { title: { text: `${yLabel} (mm, down +)` }, autorange: "reversed" } } : {};
+    linePlot(plotBox(parent, `plot-${key}`, title), series, { x: [xLabel, unitOf(xKey)], y: [yLabel, unitOf(key)] }, down);
+  }
+}
+
+// ---- along the line (mapping / settlement profile) ------------------------------------
+
+function profilePlots(parent, prof, prefix) {
+  const x = prof.x_m;
+  if (!Array.isArray(x)) return;
+  const defo = Object.keys(prof).filter((k) => k.endsWith("_mm") && Array.isArray(prof[k]));
+  if (defo.length) {
+    const series = defo.map((k) => ({ x, y: prof[k], name: labelOf(k) }));
+    if (Array.isArray(prof.separated)) {
+      const xs = x.filter((_, i) => prof.separated[i]);
+      if (xs.length) series.push({ x: xs, y: xs.map(() => 0), name: "separated interlayer", mode: "markers",
+        symbol: "line-ns-open", color: "#b3261e", size: 9 });
+    }
+    linePlot(plotBox(parent, `${prefix}-deformation`, "Settlement-induced deformation along the line (down +)", true),
+      series, { x: ["position", "m"], y: ["displacement", "mm"] },
+      { yaxis: { title: { text: "displacement (mm, down +)" }, autorange: "reversed" } });
+  }
+  const forces = Object.keys(prof).filter((k) => /_N$|_kN$/.test(k) && Array.isArray(prof[k]));
+  for (const k of forces) {
+    linePlot(plotBox(parent, `${prefix}-${k}`, `${labelOf(k)} along the line (compression +)`, true),
+      [{ x, y: prof[k], name: labelOf(k), mode: "lines" }], { x: ["position", "m"], y: ["force", unitOf(k)] });
+  }
+}
+
+// ---- heat maps ---------------------------------------------------------------------
+
+/** A block holding one 2D array and its axes, e.g. {t_s, f_hz, magnitude} or {x_m, t_s, rail_mm}. */
+function gridBlock(block) {
+  const keys = Object.keys(block || {});
+  const zKey = keys.find((k) => is2D(block[k]));
+  if (!zKey) return null;
+  const axes = keys.filter((k) => k !== zKey && Array.isArray(block[k]) && !is2D(block[k]));
+  return { zKey, axes };
+}
+
+function spaceTimePlot(parent, block) {
+  const g = gridBlock(block);
+  const xKey = g && g.axes.find((k) => unitOf(k) === "m");
+  const tKey = g && g.axes.find((k) => unitOf(k) === "s");
+  if (!xKey || !tKey) return;
+  heatmap(plotBox(parent, "plot-rail-space-time", "Rail displacement in space and time (down +)", true),
+    block[xKey], block[tKey], block[g.zKey],
+    { x: ["position", "m"], y: ["time", "s"], z: ["rail displacement", unitOf(g.zKey) || "mm"], colorscale: "RdBu", reverse: true });
+}
+
+function spectrogramPlot(parent, block) {
+  const g = gridBlock(block);
+  if (!g || !block.t_s || !block.f_hz) return;
+  heatmap(plotBox(parent, "plot-s-transform", "S-transform of the car-body acceleration", true),
+    block.t_s, block.f_hz, block[g.zKey], { x: ["time", "s"], y: ["frequency", "Hz"], z: [labelOf(g.zKey), unitOf(g.zKey)] });
+}
+
+function findSpaceTime(result) {
+  const th = result.time_histories || {};
+  return result.rail_space_time || th.rail_space_time || result.rail_displacement_space_time || null;
+}
+
+// ---- entry points ------------------------------------------------------------------
+
+export function renderSimulation(root, result, axis) {
+  const summary = result.summary || {};
+  root.append(verdict(summary), indexTable(summary), cards(summary, ["safe", "governing"]));
+  if (Array.isArray(result.per_wheel) && result.per_wheel.length) {
+    root.append(el("h3", {}, "Per wheel"), perWheelTable(result.per_wheel));
+  }
+  const plots = el("div", { class: "plots" });
+  root.append(plots);
+  if (result.time_histories && Array.isArray(result.time_histories.t_s)) {
+    timeHistoryPlots(plots, result.time_histories, summary, axis);
+  }
+  if (result.settlement_profile) profilePlots(plots, result.settlement_profile, "plot-profile");
+  const st = findSpaceTime(result);
+  if (st) spaceTimePlot(plots, st);
+  if (result.s_transform) spectrogramPlot(plots, result.s_transform);
+  if (result.meta) root.append(el("h3", {}, "Run"), cards(result.meta));
+}
+
+export function renderMapping(root, result) {
+  root.append(cards(result.summary || {}));
+  const plots = el("div", { class: "plots" });
+  root.append(plots);
+  profilePlots(plots, result.settlement_profile || {}, "plot-mapping");
+}
+
+export function groupName(row) {
+  const kind = row.kind === "pier" && row.pier != null ? `pier ${row.pier}` : row.kind;
+  return `${kind}, L = ${row.transition_length_m} m`;
+}
+
+export function renderThreshold(root, result, partial = false) {
+  const rows = result.rows || [];
+  if (partial) root.append(el("p", { class: "note" }, `Partial result: ${rows.length} rows so far.`));
+  const groups = new Map();
+  for (const r of rows) {
+    const g = groupName(r);
+    if (!groups.has(g)) groups.set(g, []);
+    groups.get(g).push(r);
+  }
+  const plots = el("div", { class: "plots" });
+  root.append(plots);
+  const series = [];
+  const nG = groups.size;
+  [...groups.entries()].forEach(([name, rs], i) => {
+    const shift = (i - (nG - 1) / 2) * 1.5; // km/h, so the groups' evaluated points do not overlap
+    rs.sort((a, b) => a.speed_kmh - b.speed_kmh);
+    series.push({ x: rs.map((r) => r.speed_kmh), y: rs.map((r) => r.threshold_mm), name, group: name,
+      mode: "lines+markers", color: color(i), size: 9 });
+    const pts = rs.flatMap((r) => (r.evaluated || []).map((e) => ({ r, e })));
+    if (pts.length) {
+      series.push({ x: pts.map((p) => p.r.speed_kmh + shift), y: pts.map((p) => p.e.amplitude_mm), group: name,
+        name: `${name}: evaluated`, showlegend: false, mode: "markers", color: color(i), size: 6,
+        symbol: pts.map((p) => (p.e.safe ? "circle-open" : "x-thin-open")),
+        text: pts.map((p) => `speed: ${p.r.speed_kmh} km/h<br>${p.e.safe ? "safe" : "not safe"}<br>` +
+          Object.entries(p.e.indices || {}).map(([k, v]) => `${labelOf(k)}: ${fmt(v)} ${unitOf(k)}`).join("<br>")),
+        hover: `<b>${name}</b><br>settlement: %{y:.3~g} mm<br>%{text}<extra></extra>` });
+    }
+  });
+  linePlot(plotBox(plots, "plot-threshold", "Settlement threshold against speed (○ safe, × not safe: evaluated runs)", true),
+    series, { x: ["speed", "km/h"], y: ["settlement threshold", "mm"] });
+  const extra = rows.some((r) => r.threshold_mean_mm != null);
+  const head = ["settlement", "transition (m)", "speed (km/h)", "threshold (mm)", "governing", "runs"];
+  if (extra) head.push("mean (mm)", "p05 (mm)");
+  root.append(el("h3", {}, "Thresholds"), table(head, rows.map((r) => {
+    const cells = [r.kind === "pier" ? `pier ${r.pier}` : r.kind, fmt(r.transition_length_m), fmt(r.speed_kmh),
+      r.threshold_mm == null ? "none below max" : fmt(r.threshold_mm), r.governing ? labelOf(r.governing) : "—",
+      (r.evaluated || []).length];
+    if (extra) cells.push(fmt(r.threshold_mean_mm), fmt(r.threshold_p05_mm));
+    return cells;
+  }), "threshold-table"));
+  const warnings = rows.flatMap((r) => (r.warnings || []).map((w) => `${groupName(r)}, ${r.speed_kmh} km/h: ${w}`));
+  if (warnings.length) root.append(el("ul", { class: "warnings" }, ...warnings.map((w) => el("li", {}, w))));
+}
