@@ -60,8 +60,14 @@ def status_view(request: Request, store: JobStore, record: Record) -> JobStatus:
     if record["kind"] == "threshold_search":
         rows = store.units(record["id"])
         view.runs_done = len(rows)
-        view.partial = {"rows": [rows[i] for i in sorted(rows)]}
+        view.partial = {"rows": [partial_row(rows[i]) for i in sorted(rows)]}
     return view
+
+
+def partial_row(unit: Record) -> Record:
+    """A finished run of a search as a result row (one realisation of it)."""
+    keep = ("threshold_mm", "governing", "evaluated", "warnings", "realization")
+    return {**unit.get("key", {}), **{k: unit[k] for k in keep if k in unit}}
 
 
 def cancel(store: JobStore, record: Record) -> Record:

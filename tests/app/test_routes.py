@@ -148,10 +148,15 @@ def test_threshold_search_status_shows_partial_rows(client, queue, store):
     job_id = submit(client, SEARCH_2X1, "/v1/threshold-searches").json()["id"]
     assert queue.sent[0][0] == THRESHOLD_SEARCH
     store.transition(job_id, None, status="running", runs_planned=2)
-    store.add_unit(job_id, 1, {"speed_kmh": 350.0, "threshold_mm": 12.5})
+    key = {"kind": "pier", "pier": 6, "speed_kmh": 350.0, "transition_length_m": 20.0}
+    store.add_unit(job_id, 1, {"unit": 1, "row": 1, "realization": 0, "key": key,
+                               "threshold_mm": 12.5, "governing": "wheel_load_reduction_rate",
+                               "evaluated": [], "warnings": [], "bracket_mm": [12.5, 13.0]})
     status = client.get(f"/v1/threshold-searches/{job_id}").json()
     assert (status["runs_planned"], status["runs_done"]) == (2, 1)
-    assert status["partial"]["rows"] == [{"speed_kmh": 350.0, "threshold_mm": 12.5}]
+    assert status["partial"]["rows"] == [{**key, "threshold_mm": 12.5, "realization": 0,
+                                          "governing": "wheel_load_reduction_rate",
+                                          "evaluated": [], "warnings": []}]
 
 
 def test_queue_down_at_submit_is_503_and_the_job_is_marked_failed(client, queue, store):

@@ -104,3 +104,42 @@ def test_a_check_only_reporter_leaves_progress_alone(store):
 
 def test_guarded_returns_the_value_of_a_clean_call(store):
     assert guarded(store, "job1", lambda: 42) == ("ok", 42)
+
+
+SEARCH_2X1 = {"speeds_kmh": [250.0, 350.0], "transition_lengths_m": [20.0],
+              "settlements": [{"kind": "pier", "pier": 6}]}
+
+
+def unit_row(unit, threshold_mm):
+    """What run_unit returns for a unit (its identity and outcome), without running it."""
+    return {"unit": unit["unit"], "row": unit["row"], "realization": unit["realization"],
+            "key": unit["key"], "seed": None, "threshold_mm": threshold_mm,
+            "governing": "wheel_load_reduction_rate", "bracket_mm": [threshold_mm, None],
+            "n_evaluations": 1, "evaluated": [], "warnings": []}
+
+
+def test_a_search_plans_its_runs_and_the_last_run_combines_once(store):
+    from worker.schemas import ThresholdSearchIn, scenario_payload
+    from worker.tasks import finish_run, plan_search
+
+    spec = scenario_payload(ThresholdSearchIn.model_validate(SEARCH_2X1))
+    units = plan_search(store, "job1", spec)
+    assert len(units) == 2 and store.get("job1")["runs_planned"] == 2
+    assert not finish_run(store, "job1", 1, unit_row(units[1], 7.5), spec)
+    assert store.get("job1")["progress"] == 0.5 and store.get_result("job1") is None
+    assert finish_run(store, "job1", 0, unit_row(units[0], 12.5), spec)
+    assert not finish_run(store, "job1", 0, unit_row(units[0], 12.5), spec)  # redelivered
+    result = store.get_result("job1")
+    assert [r["threshold_mm"] for r in result["rows"]] == [12.5, 7.5]
+    assert [r["speed_kmh"] for r in result["rows"]] == [250.0, 350.0]
+    assert result["complete"] and store.get("job1")["status"] == "succeeded"
+
+
+def test_a_search_the_solver_rejects_fails_with_its_field(store):
+    from worker.tasks import plan_search
+
+    spec = {"speeds_kmh": [250.0], "transition_lengths_m": [20.0],
+            "settlements": [{"kind": "pier", "pier": 99}]}
+    assert plan_search(store, "job1", spec) == []
+    error = store.get("job1")["error"]
+    assert store.get("job1")["status"] == "failed" and error["code"] == "invalid_model"
