@@ -1,0 +1,96 @@
+"""The seed's section 4 studies as request bodies (one source for examples/ and the report).
+
+Every body is a SPEC section 3.1 request as a user would post it: scenarios to
+``/v1/simulations`` (or ``/v1/mappings``), searches to ``/v1/threshold-searches``.
+Only what differs from the defaults is written; the defaults are the seed's
+reference case (CRH380A, 350 km/h, 5 x 32 m bridge, 20 m transition, 256 m run).
+
+``python tools/seed_cases.py`` rewrites ``examples/*.json`` from this table.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+# seed Fig. 10 gives an "initial vertical irregularity" without its spectrum; assumption:
+# a draw of the Chinese ballastless spectrum (REFERENCE section 4) over 1-120 m, seed 1
+IRREGULAR = {"kind": "psd", "spectrum": "china_hsr", "seed": 1, "wavelength_band_m": [1, 120]}
+PICTURES = {"time_histories": True, "decimate": 10, "s_transform": True, "rail_space_time": True}
+
+
+def pier6(amplitude_mm: float, **extra: Any) -> dict[str, Any]:
+    """Pier 6 (the abutment of the 5-span bridge) settled by ``amplitude_mm``, 350 km/h."""
+    settlement = {"kind": "pier", "pier": 6, "amplitude_mm": amplitude_mm}
+    return {"speed_kmh": 350, "settlement": settlement, **extra}
+
+
+def bending(amplitude_mm: float, speed_kmh: float, length_m: float, **extra: Any) -> dict[str, Any]:
+    """Transition-zone bending by ``amplitude_mm`` over ``length_m`` at ``speed_kmh``."""
+    return {"speed_kmh": speed_kmh, "line": {"transition": {"length_m": length_m}},
+            "settlement": {"kind": "bending", "amplitude_mm": amplitude_mm}, **extra}
+
+
+SCENARIOS: dict[str, dict[str, Any]] = {
+    # seed 4.2 text: 1.3 mm peak dynamic rail displacement on undisturbed track at 350 km/h
+    "seed_undisturbed_350kmh": {"speed_kmh": 350, "outputs": PICTURES},
+    # seed Fig. 13-15, 17: pier 6 settled 20 mm, no irregularity
+    "seed_fig13_pier6_20mm_350kmh": pier6(20, outputs=PICTURES),
+    # seed Fig. 12: amplitude 15 / 25 mm (20 mm above)
+    "seed_fig12_pier6_15mm_350kmh": pier6(15),
+    "seed_fig12_pier6_25mm_350kmh": pier6(25),
+    # seed Fig. 16: wheel-rail force with irregularity, with and without the 20 mm settlement
+    "seed_fig16a_pier6_20mm_irregular_350kmh": pier6(20, irregularity=IRREGULAR, outputs=PICTURES),
+    "seed_fig16b_no_settlement_irregular_350kmh": {"speed_kmh": 350, "irregularity": IRREGULAR,
+                                                   "outputs": PICTURES},
+    # seed Fig. 19a: 18 mm bending over 20 m at 250 / 300 / 350 km/h
+    "seed_fig19a_bending_18mm_250kmh": bending(18, 250, 20),
+    "seed_fig19a_bending_18mm_300kmh": bending(18, 300, 20),
+    "seed_fig19a_bending_18mm_350kmh": bending(18, 350, 20),
+    # seed Fig. 19b: 18 mm at 350 km/h over 30 / 40 m (20 m above)
+    "seed_fig19b_bending_18mm_30m": bending(18, 350, 30),
+    "seed_fig19b_bending_18mm_40m": bending(18, 350, 40),
+    # seed Fig. 20-21: 19 mm over 20 m (bending angle 0.95 permil) at 350 km/h
+    "seed_fig20_bending_19mm_350kmh": bending(19, 350, 20, outputs=PICTURES),
+    # seed Fig. 22: 15 mm bending with irregularity at 350 / 250 km/h, time-frequency
+    "seed_fig22a_bending_15mm_irregular_350kmh": bending(15, 350, 20, irregularity=IRREGULAR,
+                                                         outputs=PICTURES),
+    "seed_fig22b_bending_15mm_irregular_250kmh": bending(15, 250, 20, irregularity=IRREGULAR,
+                                                         outputs=PICTURES),
+    # REFERENCE section 2: literature fastener stiffness (4-6e7 N/m) instead of the seed's 3.7e8
+    "seed_fastener_6e7_pier6_20mm_350kmh": pier6(
+        20, line={"track": {"fastener_stiffness_N_m": 6.0e7}}),
+    # seed section 3.2 / Table 1: mapping of 5 mm at pier 3 (POST /v1/mappings)
+    "seed_mapping_pier3_5mm": {"settlement": {"kind": "pier", "pier": 3, "amplitude_mm": 5}},
+}
+
+SEARCHES: dict[str, dict[str, Any]] = {
+    # seed Fig. 11: thresholds of pier 6 and bending at 250/300/350 km/h and 20/30/40 m
+    "threshold_search_fig11": {
+        "speeds_kmh": [250, 300, 350], "transition_lengths_m": [20, 30, 40],
+        "settlements": [{"kind": "pier", "pier": 6}, {"kind": "bending"}],
+        "standard": "TB10621-2014", "tolerance_mm": 0.5, "max_amplitude_mm": 80,
+    },
+    # one row of Fig. 11 (seed: pier 6 at 350 km/h -> 28 mm)
+    "threshold_search_pier6_350kmh": {
+        "speeds_kmh": [350], "transition_lengths_m": [20],
+        "settlements": [{"kind": "pier", "pier": 6}], "tolerance_mm": 0.5, "max_amplitude_mm": 80,
+    },
+}
+
+
+def write_examples(folder: Path) -> list[Path]:
+    """Write every body to ``folder/<name>.json``; returns the paths."""
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, body in {**SCENARIOS, **SEARCHES}.items():
+        path = folder / f"{name}.json"
+        path.write_text(json.dumps(body, indent=2) + "\n")
+        paths.append(path)
+    return paths
+
+
+if __name__ == "__main__":
+    for p in write_examples(Path(__file__).resolve().parent.parent / "examples"):
+        print(p)
