@@ -393,12 +393,14 @@ def integrate_fast(run: RunInput, progress: Callable[[float], None] | None = Non
         t = step * run.dt_s
         u_new = factor.solve(stepper.rhs(u, v, acc, step))
         if path is not None:
+            check_state(u_new[path.dofs[step]], t, step)
             cache.ensure(step)
             dofs, coeff = path.dofs[step].ravel(), path.coeff[step]
             np.take(cache.buf, cache.rows[step].ravel(), axis=0, out=gathered)
             S = gathered[:, dofs].reshape(m, 5, m, 5)
             F = np.einsum("ia,jbia,jb->ij", coeff, S, coeff)
             d0 = np.einsum("ij,ij->i", coeff, u_new[path.dofs[step]]) - path.irregularity_m[step]
+            check_state(d0, t, step)
             dz, it = _solve_contacts(d0, F, path.hertz_G, dz, t, step)
             newton += it
             u_new -= (coeff * hertz_force(dz, path.hertz_G)[:, None]).ravel() @ gathered

@@ -56,6 +56,7 @@ def _newton_step(K_eff: sp.csr_array, r: NDArray, u: NDArray, path: ContactPath,
     """Solve K_eff u + c^T P(c u - r_irr) = r by Newton, re-factorising each iteration."""
     for it in range(1, NEWTON_MAX_ITER + 1):
         dz = path.compression(step, u)
+        check_state(dz, t, step)
         force = hertz_force(dz, path.hertz_G)
         residual = K_eff @ u - r
         np.add.at(residual, path.dofs[step], path.coeff[step] * force[:, None])
