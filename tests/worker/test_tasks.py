@@ -143,3 +143,4 @@ def test_a_search_the_solver_rejects_fails_with_its_field(store):
     assert plan_search(store, "job1", spec) == []
     error = store.get("job1")["error"]
     assert store.get("job1")["status"] == "failed" and error["code"] == "invalid_model"
+    assert error["field"] == "settlements[0].pier"
