@@ -1,0 +1,320 @@
+"""Line description -> the assembled bridge-transition-subgrade model (sparse M, C, K).
+
+One rail and the half cross-section below it (docs/model.md). Components,
+top to bottom: rail (Hermite beam, nodes at fasteners), fasteners (discrete,
+tension and compression), slabs (beam segments, free joints) on a distributed
+compression-only CA-mortar layer, base plates (beam segments) on either the
+girders or the soil surface through a compression-only interlayer, or, on the
+two track extensions, on a compression-only Winkler bed; girders (beam per
+span) on bearing springs to the piers; soil (plane-strain quad4) with a
+viscoelastic boundary. Element matrices are vectorised over elements and
+summed through COO into CSR.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from numpy.typing import NDArray
+
+from solver.boundary import viscoelastic_boundary
+from solver.elements.beam import hermite_load, hermite_mass, hermite_stiffness
+from solver.elements.quad4 import quad4_mass, quad4_stiffness
+from solver.elements.springs import (
+    PieceRows,
+    Pieces,
+    assemble_pieces,
+    distributed_layer,
+    point_springs,
+)
+from solver.errors import InvalidModelError, ResourceLimitError, SingularSystemError
+from solver.line import (
+    BeamMesh,
+    LineGeometry,
+    SoilMesh,
+    TrackLayout,
+    beam_mesh,
+    line_geometry,
+    refine,
+    soil_mesh,
+    subdivide,
+    track_layout,
+)
+from solver.materials import (
+    GRAVITY_M_S2,
+    TrackParameters,
+    plane_strain_D,
+    rayleigh_coefficients,
+    track_parameters,
+)
+from solver.model import RailLine, Structure
+from solver.scenario import LineSpec, SolverSpec
+
+
+def to_csr(blocks: NDArray[np.float64], dofs: NDArray[np.int64], n_dof: int) -> sp.csr_array:
+    """Sum element matrices (n_el, m, m) on their DOFs (n_el, m) into an (n, n) CSR array."""
+    m = dofs.shape[1]
+    rows = np.repeat(dofs, m, axis=1).ravel()
+    cols = np.tile(dofs, (1, m)).ravel()
+    return sp.csr_array(sp.coo_array((blocks.ravel(), (rows, cols)), shape=(n_dof, n_dof)))
+
+
+def scatter(vectors: NDArray[np.float64], dofs: NDArray[np.int64],
+            n_dof: int) -> NDArray[np.float64]:
+    """Sum element vectors (n_el, m) on their DOFs into an (n_dof,) vector."""
+    out = np.zeros(n_dof)
+    np.add.at(out, dofs.ravel(), vectors.ravel())
+    return out
+
+
+def beam_matrices(beam: BeamMesh, n_dof: int) -> tuple[sp.csr_array, sp.csr_array]:
+    """(K, M) of a beam mesh on the global DOFs."""
+    L = beam.lengths_m
+    return (to_csr(hermite_stiffness(L, beam.EI_Nm2), beam.element_dofs, n_dof),
+            to_csr(hermite_mass(L, beam.mass_kg_m), beam.element_dofs, n_dof))
+
+
+def beam_gravity(beam: BeamMesh, n_dof: int) -> NDArray[np.float64]:
+    """Consistent self-weight loads of a beam mesh, (n_dof,), N and N·m."""
+    q = hermite_load(beam.lengths_m, beam.mass_kg_m * GRAVITY_M_S2)
+    return scatter(q, beam.element_dofs, n_dof)
+
+
+def soil_matrices(soil: SoilMesh, n_dof: int) -> tuple[sp.csr_array, sp.csr_array]:
+    """(K, M) of the plane-strain soil on the global DOFs."""
+    mats = [soil.materials[i] for i in soil.material.ravel()]
+    D = plane_strain_D(np.array([m.E_Pa for m in mats]), np.array([m.poisson for m in mats]))
+    rho = np.array([m.density_kg_m3 for m in mats])
+    xz, dofs = soil.element_coords(), soil.element_dofs()
+    return (to_csr(quad4_stiffness(xz, D, soil.thickness_m), dofs, n_dof),
+            to_csr(quad4_mass(xz, rho, soil.thickness_m), dofs, n_dof))
+
+
+def natural_frequencies_hz(K: sp.sparray, M: sp.sparray, n_modes: int, sigma_hz: float = 0.0
+                           ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Lowest ``n_modes`` frequencies above ``sigma_hz`` (Hz) and modes (n_dof, n_modes).
+
+    Shift-invert Lanczos (ARPACK through ``scipy.sparse.linalg.eigsh``).
+    """
+    sigma = (2.0 * np.pi * sigma_hz) ** 2
+    try:
+        lam, modes = spla.eigsh(sp.csc_array(K), k=n_modes, M=sp.csc_array(M), sigma=sigma,
+                                which="LM")
+    except RuntimeError as err:  # singular shifted matrix
+        raise SingularSystemError(f"eigenvalue shift-invert failed: {err}") from err
+    order = np.argsort(lam)
+    return np.sqrt(np.clip(lam[order], 0.0, None)) / (2.0 * np.pi), modes[:, order]
+
+
+@dataclass(frozen=True, slots=True)
+class LineMeshes:
+    rail: BeamMesh
+    slab: BeamMesh
+    base_plate: BeamMesh
+    girder: BeamMesh
+    soil: SoilMesh
+
+
+@dataclass(frozen=True, slots=True)
+class LineModel:
+    """The assembled line (one rail, half the structure), ready for statics and dynamics.
+
+    K_elements, M, C_elements : (n_dof, n_dof) beams and soil without springs
+    (C_elements: Rayleigh damping of the girders and the soil).
+    pieces : every spring (docs/model.md "Springs as pieces").
+    track_gravity_N : (n_dof,) self-weight of rail, slab and base plate.
+    girder_frequencies_hz : (2,) first two modes of one girder on its bearings
+    (the Rayleigh targets); rayleigh_girder, rayleigh_soil : (alpha 1/s, beta s).
+    """
+
+    geometry: LineGeometry
+    layout: TrackLayout
+    track: TrackParameters
+    meshes: LineMeshes
+    pieces: Pieces
+    K_elements: sp.csr_array
+    M: sp.csr_array
+    C_elements: sp.csr_array
+    track_gravity_N: NDArray[np.float64]
+    girder_frequencies_hz: NDArray[np.float64]
+    rayleigh_girder: tuple[float, float]
+    rayleigh_soil: tuple[float, float]
+    info: dict[str, int | float | str] = field(default_factory=dict)
+
+    @property
+    def n_dof(self) -> int:
+        return int(self.M.shape[0])
+
+    @property
+    def rail(self) -> RailLine:
+        return RailLine(self.meshes.rail.x_m, self.meshes.rail.dofs)
+
+    @property
+    def girder_midspan_dofs(self) -> NDArray[np.int64]:
+        """(n_spans,) w DOF at each girder's mid-span node."""
+        g = self.meshes.girder
+        mid = self.geometry.girder_x_m.mean(axis=1)
+        nodes = np.argmin(np.abs(g.x_m[None, :] - mid[:, None]), axis=1)
+        return g.dofs[nodes, 0]
+
+    def stiffness(self, active: NDArray[np.bool_] | None = None) -> sp.csr_array:
+        """K with the given active pieces (None: all)."""
+        return sp.csr_array(self.K_elements + self.pieces.matrices(active)[0])
+
+    def structure(self, active: NDArray[np.bool_] | None = None) -> Structure:
+        """M, C, K with the given active pieces (None = all) and where outputs live."""
+        if active is not None and np.shape(active) != (self.pieces.n,):
+            raise InvalidModelError(f"active must have shape ({self.pieces.n},)")
+        K_s, C_s = self.pieces.matrices(active)
+        soil = self.meshes.soil
+        return Structure(self.M, sp.csr_array(self.C_elements + C_s),
+                         sp.csr_array(self.K_elements + K_s), self.rail,
+                         girder_midspan_dofs=self.girder_midspan_dofs,
+                         soil_surface_dofs=soil.surface_dofs, soil_surface_x_m=soil.x_nodes_m,
+                         info=dict(self.info))
+
+
+def _check_mesh(mesh: SolverSpec) -> None:
+    if not isinstance(mesh.rail_elements_per_bay, int) or mesh.rail_elements_per_bay < 1:
+        raise InvalidModelError("solver.rail_elements_per_bay: a positive integer",
+                                field="solver.rail_elements_per_bay")
+    for name in ("soil_element_size_m", "girder_element_length_m"):
+        if not getattr(mesh, name) > 0.0:
+            raise InvalidModelError(f"solver.{name}: must be positive", field=f"solver.{name}")
+
+
+def _beam_meshes(geometry: LineGeometry, layout: TrackLayout, track: TrackParameters,
+                 mesh: SolverSpec) -> tuple[BeamMesh, BeamMesh, BeamMesh, BeamMesh]:
+    """Rail, slab, base-plate and girder meshes, DOFs numbered in that order."""
+    f = layout.fastener_x_m
+    rail = beam_mesh([refine(f, mesh.rail_elements_per_bay)], [track.rail_E_Pa * track.rail_I_m4],
+                     [track.rail_mass_kg_m], 0)
+    slab_nodes = [np.concatenate([[a], f[(f > a) & (f < b)], [b]]) for a, b in layout.slab_x_m]
+    slab = beam_mesh(slab_nodes, np.full(len(slab_nodes), 0.5 * track.slab_E_Pa * track.slab_I_m4),
+                     np.full(len(slab_nodes), 0.5 * track.slab_density_kg_m3 * track.slab_width_m
+                             * track.slab_thickness_m), rail.dofs.max() + 1)
+    all_slab = np.concatenate(slab_nodes)
+    plate_nodes = [np.unique(all_slab[(all_slab >= a - 1e-9) & (all_slab <= b + 1e-9)])
+                   for a, b in layout.plate_x_m]
+    on_bridge = layout.plate_region == 1
+    area = np.where(on_bridge, track.base_plate_width_bridge_m * track.base_plate_height_bridge_m,
+                    track.base_plate_width_subgrade_m * track.base_plate_height_subgrade_m)
+    plate = beam_mesh(plate_nodes, np.full(on_bridge.size, 0.5 * track.base_plate_E_Pa
+                                           * track.base_plate_I_m4),
+                      0.5 * track.base_plate_density_kg_m3 * area, slab.dofs.max() + 1)
+    girder_nodes = [subdivide(a, b, mesh.girder_element_length_m, even=True)
+                    for a, b in geometry.girder_x_m]
+    n = len(girder_nodes)
+    girder = beam_mesh(girder_nodes, np.full(n, 0.5 * track.girder_E_Pa * track.girder_I_m4),
+                       np.full(n, 0.5 * track.girder_mass_kg_m), plate.dofs.max() + 1)
+    return rail, slab, plate, girder
+
+
+def extension_bed(soil: SoilMesh, K_soil: sp.csr_array, band_m: float) -> tuple[float, float]:
+    """Winkler bed (k N/m per m, c N·s/m per m) of the subgrade-side track extension.
+
+    Sized to the adjacent track: a uniform line load over ``band_m`` of the
+    soil surface, centred ``band_m`` before the soil's far end, is solved on
+    the soil alone (``K_soil`` with its boundary springs); k is that load per
+    metre over the band's mean settlement. Dashpot: rho c_p of the top layer
+    over the slice thickness (a 1D column's radiation damping; assumption).
+    """
+    x = soil.x_nodes_m
+    centre = x[-1] - band_m
+    q = np.where(np.abs(x - centre) <= 0.5 * band_m, 1.0, 0.0)
+    load = np.zeros(K_soil.shape[0])
+    load[soil.surface_dofs] = q * np.gradient(x)
+    dofs = np.arange(soil.first_dof, soil.first_dof + soil.n_dof)
+    u = spla.spsolve(sp.csc_array(K_soil[dofs][:, dofs]), load[dofs])
+    w = u[soil.surface_dofs - soil.first_dof][q > 0].mean()
+    top = soil.materials[0]
+    return 1.0 / w, soil.thickness_m * top.density_kg_m3 * top.wave_speeds_m_s[0]
+
+
+def _pieces(geometry: LineGeometry, layout: TrackLayout, meshes: LineMeshes,
+            track: TrackParameters, beta_girder: float, K_soil: sp.csr_array) -> Pieces:
+    rail, slab, plate, girder, soil = (meshes.rail, meshes.slab, meshes.base_plate, meshes.girder,
+                                       meshes.soil)
+    k_il, c_il = track.interlayer_stiffness_N_m2, track.interlayer_damping_Ns_m2
+    n_dof = K_soil.shape[0]
+    boundary = viscoelastic_boundary(soil, track)
+    K_bounded = sp.csr_array(K_soil + assemble_pieces(boundary, n_dof).matrices()[0])
+    k_bed, c_bed = extension_bed(soil, K_bounded, track.slab_length_m)
+    groups: list[PieceRows] = [
+        point_springs(rail, slab, layout.fastener_x_m, track.fastener_stiffness_N_m,
+                      track.fastener_damping_Ns_m, "fastener"),
+        distributed_layer(slab, plate, track.ca_mortar_stiffness_N_m2,
+                          track.ca_mortar_damping_Ns_m2, "ca_mortar", True),
+        distributed_layer(plate, girder, k_il, c_il, "plate_girder", True),
+        distributed_layer(plate, soil, k_il, c_il, "plate_soil", True,
+                          window_m=np.array([[geometry.abutment_x_m, geometry.subgrade_end_x_m]])),
+        # bridge side: rigid bed, the track continues as over a girder's bearing (assumption)
+        distributed_layer(plate, None, k_il, c_il, "plate_bed", True,
+                          window_m=np.array([[geometry.x_min_m, 0.0]])),
+        distributed_layer(plate, None, k_bed, c_bed, "plate_bed", True,
+                          window_m=np.array([[geometry.subgrade_end_x_m, geometry.x_max_m]])),
+    ]
+    k_b = track.bearing_stiffness_N_m
+    for i, ends in enumerate(geometry.girder_x_m):
+        for x, pier in zip(ends, (i + 1, i + 2), strict=True):
+            groups.append(point_springs(girder, None, [x], k_b, beta_girder * k_b, "bearing",
+                                        pier=pier))
+    return assemble_pieces(groups + boundary, n_dof)
+
+
+def girder_on_bearings(span_m: float, track: TrackParameters, element_length_m: float
+                       ) -> tuple[sp.csr_array, sp.csr_array]:
+    """(K, M) of one half girder (per rail) on its two bearing springs."""
+    g = beam_mesh([subdivide(0.0, span_m, element_length_m, even=True)],
+                  [0.5 * track.girder_E_Pa * track.girder_I_m4], [0.5 * track.girder_mass_kg_m], 0)
+    n = 2 * g.x_m.size
+    K, M = beam_matrices(g, n)
+    ends = sp.csr_array(sp.coo_array(([track.bearing_stiffness_N_m] * 2, ([0, n - 2], [0, n - 2])),
+                                     shape=(n, n)))
+    return sp.csr_array(K + ends), M
+
+
+def build_line_model(line: LineSpec, mesh: SolverSpec, *,
+                     extension_m: tuple[float, float] = (30.0, 30.0)) -> LineModel:
+    """Assemble the default-parameter line model with ``line.track`` overrides.
+
+    Raises
+    ------
+    InvalidModelError
+        impossible geometry, parameters or mesh options (``field`` names them).
+    ResourceLimitError
+        the model would exceed ``mesh.max_dofs``.
+    """
+    _check_mesh(mesh)
+    track = track_parameters(line.track)
+    geometry = line_geometry(line, track, extension_m)
+    layout = track_layout(geometry, track)
+    rail, slab, plate, girder = _beam_meshes(geometry, layout, track, mesh)
+    soil = soil_mesh(geometry, track, mesh.soil_element_size_m, int(girder.dofs.max()) + 1)
+    n_dof = soil.first_dof + soil.n_dof
+    if n_dof > mesh.max_dofs:
+        raise ResourceLimitError(f"model needs {n_dof} DOFs, over solver.max_dofs = "
+                                 f"{mesh.max_dofs}", field="solver.max_dofs")
+    meshes = LineMeshes(rail, slab, plate, girder, soil)
+    f_girder, _ = natural_frequencies_hz(*girder_on_bearings(
+        float(np.diff(geometry.girder_x_m[0])[0]), track, mesh.girder_element_length_m), n_modes=2)
+    ray_g = rayleigh_coefficients(track.girder_damping_ratio, *f_girder)
+    ray_s = rayleigh_coefficients(track.soil_damping_ratio, track.soil_damping_f1_Hz,
+                                  track.soil_damping_f2_Hz)
+    K_soil, M_soil = soil_matrices(soil, n_dof)
+    pieces = _pieces(geometry, layout, meshes, track, ray_g[1], K_soil)
+    mats = [beam_matrices(b, n_dof) for b in (rail, slab, plate, girder)]
+    K_g, M_g = mats[3]
+    K_el = sp.csr_array(sum(m[0] for m in mats) + K_soil)
+    M = sp.csr_array(sum(m[1] for m in mats) + M_soil)
+    C_el = sp.csr_array(ray_g[0] * M_g + ray_g[1] * K_g + ray_s[0] * M_soil + ray_s[1] * K_soil)
+    gravity = sum(beam_gravity(b, n_dof) for b in (rail, slab, plate))
+    info = {"dofs": n_dof, "rail_nodes": rail.x_m.size, "slabs": layout.slab_x_m.shape[0],
+            "base_plates": layout.plate_x_m.shape[0], "girder_elements": girder.elements.shape[0],
+            "soil_elements": soil.material.size, "pieces": pieces.n,
+            "girder_f1_Hz": float(f_girder[0]), "girder_f2_Hz": float(f_girder[1])}
+    return LineModel(geometry, layout, track, meshes, pieces, K_el, M, C_el, gravity,
+                     f_girder, ray_g, ray_s, info)

@@ -1,0 +1,183 @@
+"""Every default parameter of the line model, each with its unit and source.
+
+Values are per **rail** where the 2D model splits a cross-section between the
+two rails (docs/model.md): the slab, base plate and girder properties below are
+the full cross-section's, and :mod:`solver.assembly` halves them.
+
+``TRACK_DEFAULTS`` lists the overridable track and structure parameters by
+name (``line.track`` in a scenario); ``SOIL_LAYERS`` and ``TRANSITION_FILL``
+are the subgrade (seed Appendix II).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from solver.errors import InvalidModelError
+
+GRAVITY_M_S2 = 9.81  # standard gravity (rounded as in REFERENCE §1's wheel-load formula)
+
+
+@dataclass(frozen=True, slots=True)
+class TrackParameters:
+    """Track, bridge and interlayer parameters (full cross-section unless noted)."""
+
+    # --- rail CHN60 (one rail) ---
+    rail_E_Pa: float = 210e9  # seed App. III
+    rail_I_m4: float = 3.217e-5  # seed App. III (3217e4 mm^4), REFERENCE §2
+    rail_mass_kg_m: float = 60.64  # REFERENCE §2 (confirmed x4)
+    # --- fastener (one per rail per fastener position) ---
+    fastener_stiffness_N_m: float = 3.7e8  # seed App. III (stiff vs. literature, REFERENCE §2)
+    fastener_damping_Ns_m: float = 5.0e4  # assumption: inside REFERENCE §2 range 3.6-7.5e4
+    fastener_spacing_m: float = 0.63  # REFERENCE §2: CRTS I 0.629 m
+    # --- track slab ---
+    slab_E_Pa: float = 36.5e9  # seed App. III
+    slab_I_m4: float = 1.372e-3  # seed App. III; = 2.4 m x 0.19 m section (derived)
+    slab_width_m: float = 2.4  # derived: b h^3/12 = 1.372e-3 for the CRTS I 2.4 x 0.19 m slab
+    slab_thickness_m: float = 0.19  # derived, as slab_width_m
+    slab_density_kg_m3: float = 2500.0  # REFERENCE §2
+    slab_length_m: float = 6.45  # REFERENCE §2: CRTS II slab 6.45 m (confirmed)
+    slab_joint_gap_m: float = 0.05  # assumption: 50 mm free joint between slabs
+    # --- CA mortar (per rail, distributed along the slab) ---
+    ca_mortar_stiffness_N_m2: float = 4.5e8  # seed App. III "4.5e8 N/m" read per metre per rail
+    ca_mortar_damping_Ns_m2: float = 8.3e4  # REFERENCE §2 (upper end, read per metre per rail)
+    # --- base plate (concrete base under the CA mortar) ---
+    base_plate_E_Pa: float = 34e9  # seed App. III
+    base_plate_I_m4: float = 1.867e-3  # seed App. III (= 2.8 m x 0.20 m section)
+    base_plate_density_kg_m3: float = 2500.0  # assumption: plain concrete, as the slab
+    base_plate_width_bridge_m: float = 3.0  # seed App. I
+    base_plate_height_bridge_m: float = 0.302  # seed App. I
+    base_plate_width_subgrade_m: float = 2.8  # seed App. I
+    base_plate_height_subgrade_m: float = 0.281  # seed App. I
+    slabs_per_base_plate_bridge: float = 1.0  # seed App. I "number of the slab": bridge 1
+    slabs_per_base_plate_subgrade: float = 4.0  # seed App. I "number of the slab": subgrade 4
+    # --- interlayers under the base plate (per rail, distributed) ---
+    interlayer_stiffness_N_m2: float = 1.0e11  # seed App. III "strong spring" 1e11, read per metre
+    interlayer_damping_Ns_m2: float = 8.3e4  # assumption: as the CA mortar
+    # --- girder (32 m simply supported box; full section, halved per rail) ---
+    girder_E_Pa: float = 35.5e9  # seed App. III
+    girder_I_m4: float = 10.86  # seed App. III (1086e13 mm^4)
+    girder_mass_kg_m: float = 2.97e4  # REFERENCE §2 (confirmed x2)
+    girder_damping_ratio: float = 0.05  # REFERENCE §2 (confirmed x2)
+    girder_gap_m: float = 0.1  # assumption: 100 mm between girder ends over a pier
+    bearing_stiffness_N_m: float = 3.0e9  # seed App. III; one bearing per rail per girder end
+    # --- subgrade slice, damping and boundary ---
+    soil_thickness_m: float = 1.4  # assumption (docs/model.md): half the 2.8 m base plate
+    soil_damping_ratio: float = 0.05  # assumption: 5 % Rayleigh, as the girders
+    soil_damping_f1_Hz: float = 5.0  # assumption: Rayleigh fit band of train-induced
+    soil_damping_f2_Hz: float = 50.0  # subgrade vibration at 350 km/h (5-50 Hz)
+    boundary_alpha_normal: float = 1.0  # REFERENCE §6 simplified form (seed eq. 5)
+    boundary_alpha_tangential: float = 0.5  # REFERENCE §6 simplified form (seed eq. 5)
+    wedge_slope_h_per_v: float = 2.0  # REFERENCE §2: slope 1:2 common practice (unconfirmed)
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if not math.isfinite(value) or value < 0.0:
+                raise InvalidModelError(
+                    f"line.track.{f.name}: must be a finite non-negative number",
+                    field=f"line.track.{f.name}",
+                )
+        for name in _MUST_BE_POSITIVE:
+            if getattr(self, name) <= 0.0:
+                raise InvalidModelError(f"line.track.{name}: must be positive",
+                                        field=f"line.track.{name}")
+
+
+_MUST_BE_POSITIVE = (
+    "rail_E_Pa", "rail_I_m4", "rail_mass_kg_m", "fastener_stiffness_N_m", "fastener_spacing_m",
+    "slab_E_Pa", "slab_I_m4", "slab_length_m", "ca_mortar_stiffness_N_m2", "base_plate_E_Pa",
+    "base_plate_I_m4", "slabs_per_base_plate_bridge", "slabs_per_base_plate_subgrade",
+    "interlayer_stiffness_N_m2", "girder_E_Pa", "girder_I_m4", "girder_mass_kg_m",
+    "bearing_stiffness_N_m", "soil_thickness_m", "soil_damping_f1_Hz", "soil_damping_f2_Hz",
+)
+
+TRACK_DEFAULTS: dict[str, float] = dataclasses.asdict(TrackParameters())
+
+
+def track_parameters(overrides: dict[str, float] | None = None) -> TrackParameters:
+    """Defaults with named overrides (``line.track`` of a scenario).
+
+    Raises
+    ------
+    InvalidModelError
+        unknown key (``field="line.track.<key>"``), non-number or negative value.
+    """
+    overrides = overrides or {}
+    for key, value in overrides.items():
+        where = f"line.track.{key}"
+        if key not in TRACK_DEFAULTS:
+            raise InvalidModelError(f"{where}: unknown parameter", field=where)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise InvalidModelError(f"{where}: expected a number", field=where)
+    return TrackParameters(**{k: float(v) for k, v in overrides.items()})
+
+
+@dataclass(frozen=True, slots=True)
+class SoilLayer:
+    """An isotropic linear-elastic soil material (seed Appendix II)."""
+
+    name: str
+    E_Pa: float
+    poisson: float
+    density_kg_m3: float
+    thickness_m: float
+
+    @property
+    def shear_modulus_Pa(self) -> float:
+        return self.E_Pa / (2.0 * (1.0 + self.poisson))
+
+    @property
+    def lame_lambda_Pa(self) -> float:
+        nu = self.poisson
+        return self.E_Pa * nu / ((1.0 + nu) * (1.0 - 2.0 * nu))
+
+    @property
+    def constrained_modulus_Pa(self) -> float:
+        """P-wave (oedometric) modulus lambda + 2 G, Pa."""
+        return self.lame_lambda_Pa + 2.0 * self.shear_modulus_Pa
+
+    @property
+    def wave_speeds_m_s(self) -> tuple[float, float]:
+        """(c_p, c_s), m/s."""
+        rho = self.density_kg_m3
+        return math.sqrt(self.constrained_modulus_Pa / rho), math.sqrt(self.shear_modulus_Pa / rho)
+
+
+# Seed Appendix II, nu = 0.25 for all. The seed does not say how the layers are
+# stacked; assumption: from the top, gravel layer, subgrade bed ("subgrade
+# surface"), subgrade body, protection layer at the base; the graded-fill wedge
+# replaces bed and body behind the abutment (5 m = 2.7 + 2.3 m, seed's heights).
+# The seed's gravel densities (1.3 and 1.2 g/cm^3) are low for gravel
+# (REFERENCE §2: 1.9-2.2 usual): corrected to 2.1 g/cm^3 (assumption, mid-range).
+SOIL_LAYERS: tuple[SoilLayer, ...] = (
+    SoilLayer("gravel_layer", 400e6, 0.25, 2100.0, 0.4),  # seed App. II (rho corrected)
+    SoilLayer("subgrade_bed", 110e6, 0.25, 1800.0, 2.7),  # seed App. II "subgrade surface"
+    SoilLayer("subgrade_body", 60e6, 0.25, 1700.0, 2.3),  # seed App. II "subgrade"
+    SoilLayer("protection_layer", 180e6, 0.25, 2000.0, 0.4),  # seed App. II
+)
+TRANSITION_FILL = SoilLayer("graded_gravel_fill", 300e6, 0.25, 2100.0, 5.0)  # seed II, rho corr.
+WEDGE_TOP_DEPTH_M = 0.4  # assumption: the wedge starts under the gravel layer (0.4 + 5.0 = 5.4 m)
+
+
+def plane_strain_D(E_Pa: NDArray[np.float64], poisson: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Plane-strain elasticity matrices, shape (n, 3, 3), Pa (seed eq. 4)."""
+    E = np.atleast_1d(np.asarray(E_Pa, dtype=float))
+    nu = np.broadcast_to(np.asarray(poisson, dtype=float), E.shape)
+    c = E / ((1.0 + nu) * (1.0 - 2.0 * nu))
+    D = np.zeros(E.shape + (3, 3))
+    D[:, 0, 0] = D[:, 1, 1] = c * (1.0 - nu)
+    D[:, 0, 1] = D[:, 1, 0] = c * nu
+    D[:, 2, 2] = c * (1.0 - 2.0 * nu) / 2.0
+    return D
+
+
+def rayleigh_coefficients(zeta: float, f1_Hz: float, f2_Hz: float) -> tuple[float, float]:
+    """(alpha 1/s, beta s) of C = alpha M + beta K with ratio ``zeta`` at f1 and f2."""
+    w1, w2 = 2.0 * math.pi * f1_Hz, 2.0 * math.pi * f2_Hz
+    return 2.0 * zeta * w1 * w2 / (w1 + w2), 2.0 * zeta / (w1 + w2)
