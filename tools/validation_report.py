@@ -1,0 +1,331 @@
+"""Generate docs/validation.md: the seed's section 4 studies run with the default model.
+
+One command::
+
+    python tools/validation_report.py            # the cases that fit in minutes
+    python tools/validation_report.py --full     # plus the whole Fig. 11 threshold grid
+
+Runs the scenarios of :mod:`seed_cases` (the same bodies as ``examples/``)
+through :func:`solver.simulate.simulate`, and the threshold searches through
+:func:`solver.threshold.run_threshold_search`; puts our numbers beside the
+seed's statements, with SVG figures in ``docs/validation/``. Results are
+cached as JSON (``--cache``) so a re-run only computes what is missing.
+Not part of the test run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path[:0] = [str(ROOT), str(ROOT / "tools")]
+
+import seed_cases  # noqa: E402
+import svg_plot  # noqa: E402
+
+from solver.scenario import scenario_from_dict, threshold_search_from_dict  # noqa: E402
+from solver.stockwell import decimated_s_transform  # noqa: E402
+
+G = 9.81  # m/s^2, for the seed's 0.13 g
+
+
+class Runner:
+    """Runs (or loads from the cache) each named case."""
+
+    def __init__(self, cache: Path, fresh: bool) -> None:
+        self.cache, self.fresh = cache, fresh
+        cache.mkdir(parents=True, exist_ok=True)
+        self.wall_s: dict[str, float] = {}
+
+    def _cached(self, name: str, compute) -> dict[str, Any]:
+        path = self.cache / f"{name}.json"
+        if path.exists() and not self.fresh:
+            return json.loads(path.read_text())
+        print(f"running {name} ...", file=sys.stderr, flush=True)
+        start = time.perf_counter()
+        result = compute()
+        self.wall_s[name] = time.perf_counter() - start
+        path.write_text(json.dumps(result))
+        return result
+
+    def scenario(self, name: str, body: dict[str, Any] | None = None) -> dict[str, Any]:
+        from solver.simulate import simulate
+
+        body = seed_cases.SCENARIOS[name] if body is None else body
+        return self._cached(name, lambda: simulate(scenario_from_dict(body)))
+
+    def search(self, name: str, body: dict[str, Any] | None = None) -> dict[str, Any]:
+        from solver.threshold import run_threshold_search
+
+        body = seed_cases.SEARCHES[name] if body is None else body
+        return self._cached(name, lambda: run_threshold_search(threshold_search_from_dict(body)))
+
+
+# ----------------------------------------------------------------------------- helpers
+
+def histories(result: dict[str, Any]) -> dict[str, np.ndarray]:
+    """Time histories of a result as arrays (forces kN, acceleration m/s^2)."""
+    th = result["time_histories"]
+    acc = np.atleast_2d(np.asarray(th["carbody_acc_ms2"], float))
+    return {"t_s": np.asarray(th["t_s"], float), "x_m": np.asarray(th["x_front_m"], float),
+            "force_kN": np.asarray(th["wheel_rail_force_kN"], float), "acc_ms2": acc}
+
+
+def s_transform_of(result: dict[str, Any]) -> dict[str, np.ndarray]:
+    """The result's S-transform (wheel 1), or one computed from its force history."""
+    st = result.get("s_transform")
+    if isinstance(st, list):
+        st = st[0]
+    if isinstance(st, dict) and "per_wheel" in st:
+        st = st["per_wheel"][0]
+    if not st:
+        h = histories(result)
+        fs = 1.0 / float(np.mean(np.diff(h["t_s"])))
+        st = decimated_s_transform(h["force_kN"][0], fs, t0_s=float(h["t_s"][0]))
+    mag = np.asarray(st["magnitude"], float)
+    return {"t_s": np.asarray(st["t_s"], float), "f_hz": np.asarray(st["f_hz"], float),
+            "magnitude": mag}
+
+
+def band_share(st: dict[str, np.ndarray], lo_hz: float, hi_hz: float) -> float:
+    """Share of sum |S|^2 (rows above 5 Hz) lying in [lo, hi] Hz."""
+    f, mag2 = st["f_hz"], st["magnitude"] ** 2
+    above = f > 5.0
+    band = (f >= lo_hz) & (f <= hi_hz)
+    total = mag2[above].sum()
+    return float(mag2[band].sum() / total) if total > 0 else float("nan")
+
+
+def peak_band(st: dict[str, np.ndarray]) -> float:
+    """Frequency (Hz, above 5 Hz) of the largest time-averaged |S|."""
+    f = st["f_hz"]
+    above = f > 5.0
+    return float(f[above][np.argmax(st["magnitude"][above].mean(axis=1))])
+
+
+def pct(new: float, old: float) -> str:
+    return f"{100.0 * (new - old) / old:+.1f} %"
+
+
+def table(header: list[str], rows: list[list[Any]]) -> list[str]:
+    def cell(v: Any) -> str:
+        return f"{v:.3g}" if isinstance(v, float) else ("—" if v is None else str(v))
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return out + ["| " + " | ".join(cell(v) for v in r) + " |" for r in rows]
+
+
+class Figures:
+    def __init__(self, folder: Path) -> None:
+        self.folder = folder
+        folder.mkdir(parents=True, exist_ok=True)
+
+    def save(self, name: str, svg: str, caption: str) -> str:
+        (self.folder / f"{name}.svg").write_text(svg)
+        return f"![{caption}](validation/{name}.svg)\n\n*{caption}*"
+
+
+# ----------------------------------------------------------------------------- sections
+
+def section_undisturbed(run: Runner, fig: Figures) -> list[str]:
+    r = run.scenario("seed_undisturbed_350kmh")
+    s = r["summary"]
+    soft = run.scenario("seed_undisturbed_350kmh_fastener_6e7", {
+        **seed_cases.SCENARIOS["seed_undisturbed_350kmh"],
+        "line": {"track": {"fastener_stiffness_N_m": 6.0e7}}})
+    out = ["## 1. Undisturbed track at 350 km/h (seed §4.2 text, Fig. 13)", "",
+           *table(["quantity", "seed", "ours (fastener 3.7e8 N/m)", "ours (6e7 N/m)"], [
+               ["peak dynamic rail displacement, mm", 1.3, s["rail_displacement_max_mm"],
+                soft["summary"]["rail_displacement_max_mm"]],
+               ["wheel–rail force max / min, kN", "—",
+                f"{s['wheel_rail_force_max_kN']:.1f} / {s['wheel_rail_force_min_kN']:.1f}",
+                f"{soft['summary']['wheel_rail_force_max_kN']:.1f} / "
+                f"{soft['summary']['wheel_rail_force_min_kN']:.1f}"],
+               ["car-body acceleration max, m/s²", "< 1.27 (0.13 g)", s["carbody_acc_max_ms2"],
+                soft["summary"]["carbody_acc_max_ms2"]],
+           ]), ""]
+    out += space_time(r, fig, "undisturbed_space_time", "Rail displacement, undisturbed, 350 km/h")
+    return out
+
+
+def space_time(result: dict[str, Any], fig: Figures, name: str, caption: str) -> list[str]:
+    st = result.get("rail_space_time")
+    if not st:
+        return ["(no rail space–time field in this result)", ""]
+    z = np.asarray(st.get("rail_mm", st.get("displacement_mm")), float)
+    x, t = np.asarray(st["x_m"], float), np.asarray(st["t_s"], float)
+    if z.shape == (x.size, t.size):
+        z = z.T
+    svg = svg_plot.heat_map(x, t, z, title=caption, xlabel="x, m", ylabel="t, s",
+                            unit="rail displacement, mm")
+    return [fig.save(name, svg, caption), ""]
+
+
+def section_pier(run: Runner, fig: Figures) -> list[str]:
+    names = ["seed_fig12_pier6_15mm_350kmh", "seed_fig13_pier6_20mm_350kmh",
+             "seed_fig12_pier6_25mm_350kmh"]
+    res = [run.scenario(n) for n in names]
+    keys = ["wheel_rail_force_max_kN", "wheel_rail_force_min_kN", "wheel_load_reduction_rate_max",
+            "carbody_acc_max_ms2", "rail_displacement_max_mm"]
+    rows = [[a, *(r["summary"][k] for k in keys)] for a, r in zip((15, 20, 25), res, strict=True)]
+    f15, f25 = rows[0][1], rows[2][1]
+    main = res[1]
+    h = histories(main)
+    out = ["## 2. Pier 6 settlement at 350 km/h (seed Fig. 12–15)", "",
+           *table(["pier 6, mm", "force max, kN", "force min, kN", "ΔP/P̄ max", "car body, m/s²",
+                   "rail peak, mm"], rows), "",
+           f"Wheel-load peak from 15 to 25 mm: **{pct(f25, f15)}** (seed: +5 to +10 %). "
+           f"Seed Fig. 13 text: rail peak 1.2 mm downhill / 1.35 mm uphill in the settlement "
+           f"region at 20 mm; ours: {main['summary']['rail_displacement_max_mm']:.2f} mm "
+           "over the run.",
+           ""]
+    series = [(h["x_m"], h["force_kN"][i], f"wheel {i + 1}") for i in range(h["force_kN"].shape[0])]
+    out.append(fig.save("pier6_20mm_wheel_forces", svg_plot.line_chart(
+        series, title="Wheel-rail forces, pier 6 settled 20 mm, 350 km/h (seed Fig. 14)",
+        xlabel="leading wheel position x, m", ylabel="force, kN"), "Four wheelsets' forces"))
+    out.append("")
+    acc = [(h["x_m"], h["acc_ms2"][0], "car body")]
+    out.append(fig.save("pier6_20mm_carbody", svg_plot.line_chart(
+        acc, title="Car-body vertical acceleration, pier 6 20 mm (seed Fig. 15)",
+        xlabel="leading wheel position x, m", ylabel="m/s²", hlines=[(1.3, "1.3 m/s² limit")]),
+        "Car-body acceleration"))
+    out += ["", *space_time(main, fig, "pier6_20mm_space_time",
+                            "Rail displacement, pier 6 20 mm, 350 km/h (seed Fig. 13)")]
+    return out
+
+
+def section_time_frequency(run: Runner, fig: Figures) -> list[str]:
+    cases = [("seed_fig13_pier6_20mm_350kmh", "pier 6 20 mm, no irregularity (Fig. 17)"),
+             ("seed_fig16a_pier6_20mm_irregular_350kmh", "pier 6 20 mm + irregularity (Fig. 16a)"),
+             ("seed_fig16b_no_settlement_irregular_350kmh", "irregularity only (Fig. 16b)"),
+             ("seed_fig22a_bending_15mm_irregular_350kmh", "bending 15 mm + irr., 350 (Fig. 22a)"),
+             ("seed_fig22b_bending_15mm_irregular_250kmh", "bending 15 mm + irr., 250 (Fig. 22b)")]
+    rows, figs = [], []
+    for name, label in cases:
+        st = s_transform_of(run.scenario(name))
+        rows.append([label, peak_band(st), band_share(st, 20, 60), band_share(st, 40, 60),
+                     band_share(st, 250, 500)])
+        figs.append(fig.save(f"st_{name}", svg_plot.heat_map(
+            st["t_s"], st["f_hz"], st["magnitude"], title=f"|S| of wheel-1 force: {label}",
+            xlabel="t, s", ylabel="f, Hz", unit="|S|, kN"), label))
+    return ["## 3. Time–frequency picture of the wheel–rail force (seed Fig. 16, 17, 22)", "",
+            "Seed: irregularity alone excites mainly 45–50 Hz; settlement adds 250–500 Hz; at "
+            "250 km/h the bending case stays in 20–60 Hz. Ours: the strongest row above 5 Hz "
+            "and the share of Σ|S|² above 5 Hz in each band.", "",
+            *table(["case", "peak row, Hz", "20–60 Hz", "40–60 Hz", "250–500 Hz"], rows), "",
+            *[f + "\n" for f in figs]]
+
+
+def section_bending(run: Runner, fig: Figures) -> list[str]:
+    speeds = [("seed_fig19a_bending_18mm_250kmh", 250, 20),
+              ("seed_fig19a_bending_18mm_300kmh", 300, 20),
+              ("seed_fig19a_bending_18mm_350kmh", 350, 20),
+              ("seed_fig19b_bending_18mm_30m", 350, 30), ("seed_fig19b_bending_18mm_40m", 350, 40)]
+    rows = []
+    for name, v, length in speeds:
+        r = run.scenario(name)
+        s = r["summary"]
+        rows.append([v, length, s["wheel_rail_force_max_kN"], s["wheel_rail_force_min_kN"],
+                     s["wheel_load_reduction_rate_max"], s["carbody_acc_max_ms2"],
+                     s["carbody_acc_max_ms2"] < 0.13 * G])
+    main = run.scenario("seed_fig20_bending_19mm_350kmh")
+    h = histories(main)
+    series = [(h["x_m"], h["force_kN"][i], f"wheel {i + 1}") for i in range(h["force_kN"].shape[0])]
+    return ["## 4. Transition-zone bending (seed Fig. 19–21)", "",
+            *table(["speed, km/h", "length, m", "force max, kN", "force min, kN", "ΔP/P̄ max",
+                    "car body, m/s²", "< 0.13 g"], rows), "",
+            "Seed: car body below 0.13 g; the abrupt wheel-load value goes 58.2 → 56.1 kN as the "
+            "transition lengthens 20 → 35 m (the seed does not say which extreme it quotes; "
+            "compare the force columns above).", "",
+            fig.save("bending_19mm_wheel_forces", svg_plot.line_chart(
+                series, title="Wheel-rail forces, bending 19 mm over 20 m, 350 km/h (Fig. 21a)",
+                xlabel="leading wheel position x, m", ylabel="force, kN"), "Bending 19 mm"), "",
+            *space_time(main, fig, "bending_19mm_space_time",
+                        "Rail displacement, bending 19 mm, 350 km/h (seed Fig. 20)")]
+
+
+def section_fastener(run: Runner) -> list[str]:
+    stiff = run.scenario("seed_fig13_pier6_20mm_350kmh")["summary"]
+    soft = run.scenario("seed_fastener_6e7_pier6_20mm_350kmh")["summary"]
+    keys = ["rail_displacement_max_mm", "wheel_rail_force_max_kN", "wheel_rail_force_min_kN",
+            "wheel_load_reduction_rate_max", "carbody_acc_max_ms2"]
+    return ["## 5. Fastener stiffness: seed 3.7e8 N/m vs literature 4–6e7 N/m (REFERENCE §2)", "",
+            *table(["index (pier 6, 20 mm, 350 km/h)", "3.7e8 N/m", "6e7 N/m", "change"],
+                   [[k, stiff[k], soft[k], pct(soft[k], stiff[k])] for k in keys]), ""]
+
+
+def section_thresholds(run: Runner, fig: Figures, full: bool) -> list[str]:
+    name = "threshold_search_fig11" if full else "threshold_search_pier6_350kmh"
+    out = run.search(name)
+    rows = [[r["kind"], r["pier"], r["speed_kmh"], r["transition_length_m"], r["threshold_mm"],
+             r["governing"], r["n_evaluations"], "; ".join(r["warnings"]) or "—"]
+            for r in out["rows"]]
+    lines = ["## 6. Settlement thresholds (seed Fig. 11)", "",
+             f"Search `{name}` (TB 10621-2014 limits: ΔP/P̄ ≤ 0.6, car body ≤ 1.3 m/s²; "
+             f"tolerance {out['tolerance_mm']} mm, bound {out['max_amplitude_mm']} mm).", "",
+             *table(["kind", "pier", "speed", "length, m", "threshold, mm", "governing", "runs",
+                     "warnings"], rows), "",
+             "Seed: pier 6 at 350 km/h → 28 mm; thresholds fall with speed and rise with "
+             "transition length."]
+    series = []
+    for kind in ("pier", "bending"):
+        for length in sorted({r["transition_length_m"] for r in out["rows"]}):
+            pts = sorted((r["speed_kmh"], r["threshold_mm"]) for r in out["rows"]
+                         if r["kind"] == kind and r["transition_length_m"] == length
+                         and r["threshold_mm"] is not None)
+            if len(pts) > 1:
+                series.append(([p[0] for p in pts], [p[1] for p in pts], f"{kind}, {length:g} m"))
+    if series:
+        lines += ["", fig.save("thresholds", svg_plot.line_chart(
+            series, title="Settlement threshold vs speed (seed Fig. 11)", xlabel="speed, km/h",
+            ylabel="threshold, mm", markers=True), "Thresholds")]
+    return lines + [""]
+
+
+DIFFERENCES = """## 7. Why our numbers differ from the seed's
+
+- **Vehicle.** The seed takes its train parameters from its Ref. [31] without listing them; we
+  use the CRH2-class set of REFERENCE §1 (static wheel load 61.7 kN).
+- **Irregularity.** The seed's Fig. 10 irregularity is not given as data; where the seed adds
+  it we use a Chinese ballastless-spectrum draw (TB/T 3352-2014, 1–120 m, seed 1), so
+  irregular cases differ sample by sample.
+- **Per-rail 2D model.** One rail and half the vehicle and structure (docs/model.md); the
+  seed's own split of CA-mortar stiffness and soil thickness is not stated.
+- **Fastener stiffness.** The seed's 3.7e8 N/m is an order above the literature's 4–6e7 N/m;
+  section 5 shows what the choice changes.
+- **Evaluation rules.** TB 10621-2014 as quoted by secondary sources (text unconfirmed):
+  peaks of unfiltered signals; the seed does not state its filtering either.
+- **Q/P.** The derailment coefficient needs lateral dynamics and is not computed.
+"""
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--full", action="store_true", help="run the whole Fig. 11 threshold grid")
+    ap.add_argument("--fresh", action="store_true", help="ignore cached results")
+    ap.add_argument("--cache", type=Path, default=ROOT / ".validation_cache")
+    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "validation.md")
+    args = ap.parse_args(argv)
+    run, fig = Runner(args.cache, args.fresh), Figures(args.out.parent / "validation")
+    start = time.perf_counter()
+    body = [*section_undisturbed(run, fig), *section_pier(run, fig),
+            *section_time_frequency(run, fig), *section_bending(run, fig), *section_fastener(run),
+            *section_thresholds(run, fig, args.full), DIFFERENCES]
+    head = ["# Validation: the seed's studies reproduced", "",
+            "Generated by `python tools/validation_report.py" + (" --full" if args.full else "")
+            + f"` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} "
+            f"({time.perf_counter() - start:.0f} s this run; cached cases reused). "
+            "Every case is an example request in `examples/` (`tools/seed_cases.py`).", ""]
+    args.out.write_text("\n".join(head + body) + "\n")
+    print(args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
