@@ -1,0 +1,272 @@
+"""Settlement -> rail deformation: the static mapping model with contact separation.
+
+The track's self-weight (rail, slab, base plate) and an imposed foundation
+settlement act on the line model (SPEC §2.2, seed §3). A settlement is an
+imposed gap ``s`` at the lower end of pieces (docs/model.md): bearings of a
+settled pier, or the base plate's bed on the settled soil surface, so a
+piece's compression is ``g·u - s``. Compression-only pieces (CA mortar, base
+plate on girder / soil / bed) that would go into tension are removed, and
+removed pieces whose gap closes come back: an active-set (semi-smooth
+Newton) iteration on the piecewise-linear system (seed eqs. 20-23), one
+sparse LU per active set, until no piece changes state and the residual is
+below ``RESIDUAL_TOL``. The undisturbed line is solved the same way, and
+every output is the change from it (downward and compression positive).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from numpy.typing import ArrayLike, NDArray
+
+from solver.assembly import LineModel, build_line_model
+from solver.elements.beam import hermite_shape
+from solver.elements.springs import KIND_NAMES, Pieces
+from solver.errors import ConvergenceError, InvalidModelError, SingularSystemError
+from solver.scenario import Scenario, SettlementSpec, to_dict
+
+RESIDUAL_TOL = 1e-8  # SPEC §2.2 / issue 2: relative equilibrium residual
+GAP_TOL_M = 1e-12  # a piece changes state only beyond this compression / opening, m
+MAX_ITERATIONS = 200
+SOIL_KINDS = ("plate_soil", "plate_bed")
+
+
+@dataclass(frozen=True, slots=True)
+class ContactSolution:
+    """Static state with contact separation.
+
+    u : (n_dof,) displacements, m; active : (n_pieces,) piece state;
+    residual : relative equilibrium residual; iterations : active sets tried.
+    """
+
+    u: NDArray[np.float64]
+    active: NDArray[np.bool_]
+    residual: float
+    iterations: int
+
+
+def _factor(K: sp.sparray) -> spla.SuperLU:
+    try:
+        return spla.splu(sp.csc_array(K))  # COLAMD: ~10x less fill than MMD here
+    except RuntimeError as err:
+        raise SingularSystemError(f"static system could not be factorised: {err}") from err
+
+
+def _next_state(e: NDArray[np.float64], active: NDArray[np.bool_], unilateral: NDArray[np.bool_],
+                seen: set[bytes]) -> NDArray[np.bool_]:
+    """New active set from compressions ``e``; one change at a time once a state repeats."""
+    opens = unilateral & active & (e < -GAP_TOL_M)
+    closes = unilateral & ~active & (e > GAP_TOL_M)
+    new = active & ~opens | closes
+    if new.tobytes() in seen and (opens | closes).any():
+        worst = np.argmax(np.where(opens | closes, np.abs(e), -1.0))
+        new = active.copy()
+        new[worst] = not active[worst]
+    return new
+
+
+def solve_contact(K0: sp.sparray, pieces: Pieces, load_N: NDArray[np.float64],
+                  gap_m: NDArray[np.float64] | None = None,
+                  active: NDArray[np.bool_] | None = None) -> ContactSolution:
+    """Equilibrium of ``K0 u + Gᵀ k_a (G u - s) = F`` with compression-only pieces.
+
+    K0 : (n, n) stiffness without pieces; load_N : (n,); gap_m : (n_pieces,) imposed
+    gaps s (default 0); active : initial state (default all active).
+    """
+    s = np.zeros(pieces.n) if gap_m is None else np.asarray(gap_m, dtype=float)
+    state = np.ones(pieces.n, dtype=bool) if active is None else np.asarray(active, bool).copy()
+    seen: set[bytes] = set()
+    Gt = pieces.G.T.tocsr()
+    for iteration in range(1, MAX_ITERATIONS + 1):
+        seen.add(state.tobytes())
+        ka = pieces.k_N_m * state
+        K = K0 + Gt @ sp.diags_array(ka) @ pieces.G
+        F = load_N + Gt @ (ka * s)
+        u = _factor(K).solve(F)
+        if not np.all(np.isfinite(u)):
+            raise SingularSystemError("static solution is not finite (a floating part?)")
+        new = _next_state(pieces.G @ u - s, state, pieces.compression_only, seen)
+        if np.array_equal(new, state):
+            residual = float(np.linalg.norm(F - K @ u) / max(np.linalg.norm(F), 1e-300))
+            if residual > RESIDUAL_TOL:
+                raise ConvergenceError(f"static residual {residual:.2e} above {RESIDUAL_TOL:.0e}")
+            return ContactSolution(u, state, residual, iteration)
+        state = new
+    raise ConvergenceError(f"contact state not settled after {MAX_ITERATIONS} active sets")
+
+
+def _mm(value: float | None, name: str) -> float:
+    if value is None or not np.isfinite(value):
+        raise InvalidModelError(f"{name}: a finite amplitude in mm is required", field=name)
+    return 1e-3 * float(value)
+
+
+def _soil_profile(points: list[list[float]] | None) -> tuple[NDArray, NDArray]:
+    if not points:
+        return np.array([0.0]), np.array([0.0])
+    p = np.asarray(points, dtype=float)
+    bad = p.ndim != 2 or p.shape[1] != 2 or not np.all(np.isfinite(p))
+    if bad or np.any(np.diff(p[:, 0]) <= 0):
+        raise InvalidModelError("settlement.soil_points: [[x_m, mm], ...] with increasing x",
+                                field="settlement.soil_points")
+    return p[:, 0], 1e-3 * p[:, 1]
+
+
+def settlement_gaps(model: LineModel, settlement: SettlementSpec) -> NDArray[np.float64]:
+    """Imposed gap of every piece for a settlement (SPEC §2.2 kinds), (n_pieces,), m.
+
+    ``pier``: bearings of that pier; ``bending``/``profile``: base plate on the soil
+    surface and on the subgrade-side bed (constant beyond the last point).
+    """
+    p, g = model.pieces, model.geometry
+    gap = np.zeros(p.n)
+    bearing, on_soil = p.of_kind("bearing"), p.of_kind(*SOIL_KINDS) & (p.x_m > g.abutment_x_m)
+    if settlement.kind == "none":
+        return gap
+    if settlement.kind == "pier":
+        k = settlement.pier
+        if not isinstance(k, int) or not 1 <= k <= g.n_spans + 1:
+            raise InvalidModelError(f"settlement.pier: must be 1..{g.n_spans + 1}",
+                                    field="settlement.pier")
+        gap[bearing & (p.pier == k)] = _mm(settlement.amplitude_mm, "settlement.amplitude_mm")
+    elif settlement.kind == "bending":
+        delta = _mm(settlement.amplitude_mm, "settlement.amplitude_mm")
+        ramp = (p.x_m[on_soil] - g.abutment_x_m) / max(g.transition_length_m, 1e-12)
+        gap[on_soil] = delta * np.clip(ramp, 0.0, 1.0)
+    elif settlement.kind == "profile":
+        gap[bearing] = _pier_profile(settlement.piers_mm, g.n_spans + 1)[p.pier[bearing] - 1]
+        xs, ss = _soil_profile(settlement.soil_points)
+        gap[on_soil] = np.interp(p.x_m[on_soil], xs, ss)
+    else:
+        raise InvalidModelError(f"settlement.kind: unknown kind {settlement.kind!r}",
+                                field="settlement.kind")
+    return gap
+
+
+def _pier_profile(piers_mm: list[float] | None, n_piers: int) -> NDArray[np.float64]:
+    if piers_mm is None:
+        return np.zeros(n_piers)
+    v = np.asarray(piers_mm, dtype=float)
+    if v.shape != (n_piers,) or not np.all(np.isfinite(v)):
+        raise InvalidModelError(f"settlement.piers_mm: {n_piers} finite values expected",
+                                field="settlement.piers_mm")
+    return 1e-3 * v
+
+
+@dataclass(frozen=True, slots=True)
+class MappingResult:
+    """Settlement-induced change from the undisturbed line (downward, compression +).
+
+    rail_x_m : (n,) rail node positions; rail_m, rail_rotation : (n,) change of w, dw/dx;
+    slab_m, base_plate_m, girder_m : (n,) change under the rail nodes (NaN where none);
+    fastener_force_N : (n,) change of fastener force (NaN at nodes without one);
+    separated : (n,) a compression-only piece nearest this node separated due to the settlement;
+    active : (n_pieces,) state after settlement (the dynamic run uses it);
+    separated_by_kind : pieces separated due to the settlement, per layer kind;
+    separated_undisturbed : pieces already open under self-weight alone (e.g. at the
+    soil's ends); residual, iterations : of both solves (max, sum).
+    """
+
+    rail_x_m: NDArray[np.float64]
+    rail_m: NDArray[np.float64]
+    rail_rotation: NDArray[np.float64]
+    slab_m: NDArray[np.float64]
+    base_plate_m: NDArray[np.float64]
+    girder_m: NDArray[np.float64]
+    fastener_force_N: NDArray[np.float64]
+    separated: NDArray[np.bool_]
+    active: NDArray[np.bool_]
+    separated_by_kind: dict[str, int]
+    separated_undisturbed: int
+    residual: float
+    iterations: int
+
+    def rail_irregularity_m(self, x_m: ArrayLike) -> NDArray[np.float64]:
+        """Rail deformation change at any x on the rail (Hermite), same shape as x, m."""
+        x = np.asarray(x_m, dtype=float)
+        xr = self.rail_x_m
+        if np.any(x < xr[0] - 1e-9) or np.any(x > xr[-1] + 1e-9):
+            raise InvalidModelError(f"x outside the rail [{xr[0]:.3f}, {xr[-1]:.3f}] m")
+        el = np.clip(np.searchsorted(xr, x, side="right") - 1, 0, xr.size - 2)
+        L = xr[el + 1] - xr[el]
+        N = hermite_shape(np.clip((x - xr[el]) / L, 0.0, 1.0), L)
+        nodal = np.stack([self.rail_m[el], self.rail_rotation[el], self.rail_m[el + 1],
+                          self.rail_rotation[el + 1]], axis=-1)
+        return np.sum(N * nodal, axis=-1)
+
+    @property
+    def separated_springs(self) -> int:
+        return int(sum(self.separated_by_kind.values()))
+
+    def summary(self) -> dict[str, float | int | dict[str, int]]:
+        f = self.fastener_force_N[np.isfinite(self.fastener_force_N)]
+        return {
+            "rail_down_max_mm": max(0.0, 1e3 * float(np.max(self.rail_m))),
+            "rail_up_max_mm": max(0.0, -1e3 * float(np.min(self.rail_m))),
+            "fastener_tension_max_N": max(0.0, -float(np.min(f))),
+            "fastener_compression_max_N": max(0.0, float(np.max(f))),
+            "separated_springs": self.separated_springs,
+            "separated_by_layer": dict(self.separated_by_kind),
+            "separated_undisturbed": self.separated_undisturbed,
+            "residual_relative": self.residual,
+            "iterations": self.iterations,
+        }
+
+    def to_json(self) -> dict[str, object]:
+        """SPEC §3.2 "Mapping results": summary and settlement_profile (mm, N)."""
+        def mm(a: NDArray[np.float64]) -> list[float | None]:
+            return [None if not np.isfinite(v) else round(1e3 * float(v), 9) for v in a]
+
+        return {"summary": self.summary(), "settlement_profile": {
+            "x_m": [round(float(v), 6) for v in self.rail_x_m],
+            "rail_mm": mm(self.rail_m), "slab_mm": mm(self.slab_m),
+            "base_plate_mm": mm(self.base_plate_m), "girder_mm": mm(self.girder_m),
+            "fastener_force_N": [None if not np.isfinite(v) else round(float(v), 6)
+                                 for v in self.fastener_force_N],
+            "separated": [bool(v) for v in self.separated]}}
+
+
+def _under_rail(model: LineModel, du: NDArray[np.float64], off: NDArray[np.bool_],
+                ) -> tuple[NDArray, NDArray]:
+    """Fastener force change and flags of the rail nodes nearest to pieces ``off``, (n,) each."""
+    p, x = model.pieces, model.meshes.rail.x_m
+    fastener = p.of_kind("fastener")
+    force = np.full(x.size, np.nan)
+    force[np.searchsorted(x, p.x_m[fastener])] = p.forces_N(du)[fastener]
+    near = np.clip(np.searchsorted(x, p.x_m[off]), 0, x.size - 1)
+    left = np.clip(near - 1, 0, x.size - 1)
+    near = np.where(np.abs(x[left] - p.x_m[off]) < np.abs(x[near] - p.x_m[off]), left, near)
+    separated = np.zeros(x.size, dtype=bool)
+    separated[near] = True
+    return force, separated
+
+
+def solve_mapping(model: LineModel, settlement: SettlementSpec) -> MappingResult:
+    """Rail, slab, base-plate and girder deformation and fastener forces due to a settlement."""
+    gap = settlement_gaps(model, settlement)
+    base = solve_contact(model.K_elements, model.pieces, model.track_gravity_N)
+    settled = solve_contact(model.K_elements, model.pieces, model.track_gravity_N, gap,
+                            active=base.active)
+    du = settled.u - base.u
+    m = model.meshes
+    x = m.rail.x_m
+    newly_off = base.active & ~settled.active
+    force, separated = _under_rail(model, du, newly_off)
+    p = model.pieces
+    kinds = {name: int(np.sum(newly_off & p.of_kind(name))) for name in KIND_NAMES
+             if np.any(p.compression_only & p.of_kind(name))}
+    return MappingResult(
+        x, du[m.rail.dofs[:, 0]], du[m.rail.dofs[:, 1]], m.slab.values(du, x),
+        m.base_plate.values(du, x), m.girder.values(du, x), force, separated, settled.active,
+        kinds, int(np.sum(p.compression_only & ~base.active)),
+        max(base.residual, settled.residual), base.iterations + settled.iterations)
+
+
+def mapping_from_scenario(scenario: Scenario) -> dict[str, object]:
+    """Build the line model, solve the mapping, return the full JSON answer (SPEC §3.2)."""
+    model = build_line_model(scenario.line, scenario.solver)
+    result = solve_mapping(model, scenario.settlement)
+    return {"scenario": to_dict(scenario), **result.to_json()}
