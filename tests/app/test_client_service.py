@@ -6,14 +6,16 @@ request is a ValidationError naming the field; an unknown job is NotFound.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
-from app.client import NotFound, RideSafeClient, ServerError, ServiceUnavailable, ValidationError
+from app.client import NotFound, RideSafeClient, ValidationError
 
-pytestmark = pytest.mark.integration
+pytestmark = [
+    pytest.mark.integration,
+    # the service fixture of tests/conftest.py, on the embedded default only
+    pytest.mark.parametrize("service", ["embedded"], indirect=True),
+]
 
 # A short run so the test stays quick: the seed's pier-6 case cut to a few metres past the
 # settled pier (assumption: enough to exercise every output, not a converged study).
@@ -26,24 +28,12 @@ SMALL_RUN = {
 
 
 @pytest.fixture
-def service(embedded_processes):
-    embedded_processes.worker()
-    base = embedded_processes.api()
-    with RideSafeClient(base, timeout=30, max_retries=1, backoff_s=0.1) as rs:
-        deadline = time.monotonic() + 60
-        while True:  # /readyz is 503 until a worker has beaten
-            try:
-                rs.ready()
-                break
-            except (ServerError, ServiceUnavailable):
-                if time.monotonic() > deadline:
-                    pytest.fail("no worker became ready within 60 s")
-                time.sleep(0.2)
-        yield rs
+def rs(service):
+    with RideSafeClient(service.url, timeout=30, max_retries=2, backoff_s=0.1) as client:
+        yield client
 
 
-def test_submit_wait_arrays(service):
-    rs = service
+def test_submit_wait_arrays(rs):
     job = rs.submit_simulation(SMALL_RUN)
     seen: list[float] = []
     final = rs.wait(job, progress=seen.append, poll_s=0.1, timeout_s=240)
@@ -74,9 +64,9 @@ def test_submit_wait_arrays(service):
     assert "time_histories" not in without and without["summary"] == result["summary"]
 
 
-def test_bad_field_and_unknown_job(service):
+def test_bad_field_and_unknown_job(rs):
     with pytest.raises(ValidationError) as info:
-        service.submit_simulation({"speed_kmh": -5})
+        rs.submit_simulation({"speed_kmh": -5})
     assert info.value.field == "speed_kmh"
     with pytest.raises(NotFound):
-        service.status("0123456789abcdef0123456789abcdef")
+        rs.status("0123456789abcdef0123456789abcdef")

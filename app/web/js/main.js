@@ -29,10 +29,10 @@ export function normaliseExamples(data) {
   }
   return (list || []).map((ex, i) => {
     const body = ex.scenario ?? ex.request ?? ex.body ?? ex.search ?? ex.payload ?? ex;
-    const hint = [ex.kind, ex.endpoint, ex.type].filter(Boolean).join(" ");
+    const hint = [ex.kind, ex.endpoint, ex.type, ex.name].filter(Boolean).join(" ");
     return {
       name: String(ex.name ?? ex.id ?? `example-${i + 1}`),
-      title: ex.title ?? ex.label ?? ex.name ?? `Example ${i + 1}`,
+      title: ex.title ?? ex.label ?? (ex.name ? String(ex.name).replaceAll("_", " ") : `Example ${i + 1}`),
       description: ex.description ?? ex.summary ?? "",
       mode: modeOf(body, hint),
       body,
@@ -208,7 +208,10 @@ async function checkService() {
 }
 
 const form = new ScenarioForm($("#scenario-form"), { onChange: syncJson });
+// ?poll_ms=N refreshes the job list faster (default 500 ms, at least 50 ms)
+const pollMs = Math.max(50, Number(new URLSearchParams(location.search).get("poll_ms")) || 500);
 const jobs = new JobList($("#job-list"), $("#jobs-empty"), {
+  pollMs,
   onOpen: (job) => openResult(job, job.status !== "succeeded"),
   onProgress: (job) => {
     const cur = state.current;

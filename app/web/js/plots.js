@@ -36,7 +36,7 @@ function layout(xTitle, yTitle, extra = {}) {
     margin: { l: 62, r: 16, t: 34, b: 46 },
     xaxis: { title: { text: xTitle }, zeroline: false, automargin: true },
     yaxis: { title: { text: yTitle }, zeroline: false, automargin: true },
-    legend: { orientation: "h", x: 0, y: 1.12, font: { size: 11 } },
+    legend: { orientation: "h", x: 0, y: 1.02, yanchor: "bottom", font: { size: 11 } },
     hoverlabel: { namelength: -1 },
     font: { family: "system-ui, DejaVu Sans, sans-serif", size: 12 },
     paper_bgcolor: "#fff",

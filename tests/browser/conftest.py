@@ -1,0 +1,76 @@
+"""Browser-test fixtures: Debian's chromium driven by Playwright, and the real service.
+
+Chromium is the system one (``apt-get install -y chromium``); Playwright's own
+browser downloads are never used. Without /usr/bin/chromium or the playwright
+package the browser tests skip, saying which is missing. Screenshots go to
+``artifacts/screenshots/`` (ignored by git through its own ``.gitignore``).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+CHROMIUM = Path(os.environ.get("RIDESAFE_CHROMIUM", "/usr/bin/chromium"))
+CHROMIUM_ARGS = [
+    "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+    "--disable-component-update", "--disable-sync", "--no-first-run",
+]
+ROOT = Path(__file__).resolve().parents[2]
+SHOTS = ROOT / "artifacts" / "screenshots"
+
+
+@pytest.fixture(scope="session")
+def browser() -> Iterator[Any]:
+    if not CHROMIUM.exists():
+        pytest.skip(f"chromium not found at {CHROMIUM} (apt-get install -y chromium)")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        pytest.skip("playwright is not installed (pip install -e '.[browser]')")
+    with sync_playwright() as pw:
+        chromium = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        yield chromium
+        chromium.close()
+
+
+@dataclass
+class Dashboard:
+    """A page on the dashboard of a running service, with what its console said."""
+
+    page: Any
+    base_url: str
+    errors: list[str] = field(default_factory=list)
+
+    def open(self, query: str = "") -> None:
+        self.page.goto(f"{self.base_url}/{query}")
+        self.page.wait_for_selector("#service-state.ok", timeout=30_000)
+        self.page.wait_for_function(
+            "document.querySelectorAll('#example-select option').length > 1", timeout=30_000)
+
+    def shot(self, name: str) -> Path:
+        SHOTS.mkdir(parents=True, exist_ok=True)
+        ignore = SHOTS.parent / ".gitignore"
+        if not ignore.exists():
+            ignore.write_text("*\n")
+        path = SHOTS / f"{name}.png"
+        self.page.screenshot(path=str(path), full_page=True)
+        return path
+
+
+@pytest.fixture
+def dashboard(browser: Any, service: Any) -> Iterator[Dashboard]:
+    """A fresh browser page on the dashboard of the real service (tests/conftest.py)."""
+    base = service.url
+    context = browser.new_context(viewport={"width": 1400, "height": 1000}, accept_downloads=True)
+    page = context.new_page()
+    board = Dashboard(page, base)
+    page.on("console", lambda m: m.type == "error" and board.errors.append(m.text))
+    page.on("pageerror", lambda e: board.errors.append(f"page error: {e}"))
+    yield board
+    context.close()

@@ -1,0 +1,136 @@
+"""The dashboard in real headless chromium against the real service (API + worker).
+
+Load it, run an example with a short run, watch the job's progress bar move, see
+the result plots hold data, with nothing on the console; a bad value in the form
+shows the API's 422 message next to its input. Screenshots of each view are saved
+under artifacts/screenshots/ for a reviewer.
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.integration,
+    # one service (API + worker) on the embedded default, shared by this module's tests
+    pytest.mark.parametrize("service", ["embedded"], indirect=True),
+]
+
+EXAMPLE = "seed_fig13_pier6_20mm_350kmh"  # pier 6 settles 20 mm; asks for S-transform too
+RUN_DISTANCE_M = "12"  # assumption: a short run past pier 6 keeps the test quick
+
+
+def plot_points(page, plot_id: str) -> list[int]:
+    """Number of points in each trace of a Plotly plot (empty when it is not drawn)."""
+    return page.evaluate(
+        """id => { const el = document.getElementById(id);
+                   if (!el || !el.data) return [];
+                   return el.data.map(t => (t.y || t.z || []).length); }""", plot_id)
+
+
+def follow_progress(page, timeout_s: float = 240) -> tuple[str, list[int]]:
+    """Sample the newest job's progress bar until the job ends: (status, values in %)."""
+    job = page.locator("#job-list li.job").first
+    job.wait_for(timeout=10_000)
+    samples: list[int] = []
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        status = job.get_attribute("data-status")
+        samples.append(int(job.locator(".bar").get_attribute("aria-valuenow")))
+        if status in ("succeeded", "failed", "cancelled"):
+            return status, samples
+        page.wait_for_timeout(40)
+    pytest.fail(f"job still {status} after {timeout_s} s; progress {samples[-5:]}")
+
+
+def test_example_runs_with_live_progress_and_plots(dashboard):
+    page = dashboard.page
+    dashboard.open("?poll_ms=100")
+    dashboard.shot("01-form")
+
+    page.select_option("#example-select", EXAMPLE)
+    assert page.input_value("[data-field='settlement.amplitude_mm']") == "20"
+    assert page.input_value("[data-field='settlement.pier']") == "6"
+    page.fill("[data-field='run.distance_m']", RUN_DISTANCE_M)
+    page.click("#submit")
+
+    status, samples = follow_progress(page)
+    error = page.locator("#job-list li.job .error").all_inner_texts()
+    assert status == "succeeded", f"job {status}: {error}"
+    assert samples == sorted(samples), f"progress went backwards: {samples}"
+    assert any(0 < v < 100 for v in samples), f"no intermediate progress: {sorted(set(samples))}"
+    assert samples[-1] == 100
+
+    page.wait_for_selector("#verdict", timeout=30_000)
+    assert page.locator("#index-table tbody tr").count() >= 2
+    assert page.locator("#per-wheel-table tbody tr").count() == 4
+    forces = plot_points(page, "plot-wheel_rail_force_kN")
+    assert len(forces) >= 4 and min(forces[:4]) > 10, forces  # four wheels, each a series
+    assert min(plot_points(page, "plot-carbody_acc_ms2")) > 10
+    hover = page.evaluate(
+        "document.getElementById('plot-wheel_rail_force_kN').data[0].hovertemplate")
+    assert "kN" in hover and " m" in hover  # hover labels carry units
+    spectrogram = plot_points(page, "plot-s-transform")
+    assert spectrogram and spectrogram[0] > 1, "S-transform asked for but not drawn"
+    dashboard.shot("02-simulation-result")
+
+    page.select_option("#axis-select", "t")
+    assert "time" in page.evaluate(
+        "document.getElementById('plot-carbody_acc_ms2').layout.xaxis.title.text")
+
+    with page.expect_download() as info:
+        page.click("#dl-csv")
+    header = open(info.value.path()).readline()
+    assert header.startswith("t_s,x_front_m,") and "wheel_rail_force_kN_4" in header
+
+    page.click(".tab[data-mode=mapping]")
+    page.select_option("#example-select", "seed_mapping_pier3_5mm")
+    page.click("#submit")
+    page.wait_for_selector("#plot-mapping-deformation", timeout=90_000)
+    assert min(plot_points(page, "plot-mapping-deformation")[:4]) > 10
+    assert plot_points(page, "plot-mapping-fastener_force_N")[0] > 10
+    dashboard.shot("03-mapping-result")
+
+    assert dashboard.errors == []
+
+
+def test_bad_values_show_the_api_field_errors(dashboard):
+    page = dashboard.page
+    dashboard.open()
+    page.fill("[data-field='speed_kmh']", "-5")
+    page.fill("[data-field='line.bridge.spans']", "0")
+    page.select_option("[data-field='settlement.kind']", "pier")
+    page.fill("[data-field='settlement.pier']", "6")  # amplitude left empty: required for a pier
+    page.click("#submit")
+
+    def error_next_to(path: str) -> str:
+        note = page.locator(f"label:has([data-field='{path}']) .field-error")
+        note.wait_for(timeout=10_000)
+        return note.inner_text()
+
+    assert "greater than or equal to 1" in error_next_to("speed_kmh")
+    assert "greater than or equal to 1" in error_next_to("line.bridge.spans")
+    assert "required" in error_next_to("settlement.amplitude_mm")
+    assert page.get_attribute("[data-field='speed_kmh']", "aria-invalid") == "true"
+    assert page.locator("#job-list li.job").count() == 0  # nothing was submitted
+    dashboard.shot("04-field-errors")
+
+    page.fill("[data-field='speed_kmh']", "300")  # editing the field clears its error
+    assert page.locator("label:has([data-field='speed_kmh']) .field-error").count() == 0
+
+    page.click(".tab[data-mode=threshold]")
+    page.fill("[data-search-field='speeds_kmh']", "300, -1")
+    page.click("#submit")
+    assert "greater than or equal to 1" in error_next_to_search(page, "speeds_kmh")
+
+    unexpected = [e for e in dashboard.errors if "status of 422" not in e]
+    assert unexpected == []
+
+
+def error_next_to_search(page, path: str) -> str:
+    note = page.locator(f"label:has([data-search-field='{path}']) .field-error")
+    note.wait_for(timeout=10_000)
+    return note.inner_text()
