@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -166,7 +167,11 @@ def cmd_serve(args: argparse.Namespace) -> int:
     where = settings.redis_url or f"embedded default, data in {settings.data_dir}"
     print(f"RideSafe on http://{args.host}:{args.port} (docs at /docs) - {where}",
           file=sys.stderr)
-    worker = None if args.no_worker else subprocess.Popen(worker_command(args.workers))
+    # its own session: only this process signals it, once, when the API stops
+    worker = None if args.no_worker else subprocess.Popen(worker_command(args.workers),
+                                                          start_new_session=True)
+    # uvicorn re-raises SIGTERM after its graceful shutdown; exit through `finally` instead
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
     try:
         uvicorn.run("app.main:app", host=args.host, port=args.port, log_level="warning")
     finally:
@@ -259,7 +264,6 @@ def wait_ready(base_url: str, timeout_s: float) -> None:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """Start ``ridesafe serve``, submit a first scenario through the API, print its verdict."""
-    import signal
     import socket
 
     if args.example:

@@ -16,6 +16,7 @@ import sys
 import time
 import uuid
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -81,9 +82,11 @@ class Processes:
                           "--concurrency=1", "--loglevel=INFO", f"--hostname={name}@%h",
                           "--without-gossip", "--without-mingle")
 
-    def api(self) -> str:
+    def api(self, *command: str) -> str:
+        """Start the API (or ``command`` with ``--port``); return its URL once it answers."""
         port = free_port()
-        self.start("api", "uvicorn", "app.main:app", "--host", "127.0.0.1", "--port", str(port))
+        command = command or ("uvicorn", "app.main:app", "--host", "127.0.0.1")
+        self.start("api", *command, "--port", str(port))
         base = f"http://127.0.0.1:{port}"
 
         def healthy() -> bool:
@@ -124,30 +127,82 @@ def service_env(data_dir: Path, redis_url: str | None, **extra: str) -> dict[str
     return env
 
 
-@pytest.fixture
-def redis_processes(tmp_path: Path, redis_db: redis.Redis,
-                    request: pytest.FixtureRequest) -> Iterator[Processes]:
-    """Processes configured for Redis db 15."""
-    procs = Processes(service_env(tmp_path / "data", REDIS_TEST_URL), tmp_path)
-    yield procs
-    procs.stop_all()
-    if request.node.rep_call.failed if hasattr(request.node, "rep_call") else False:
-        print(procs.log())
+def processes_for(backend: str, tmp: Path, **extra: str) -> Processes:
+    """Processes on Redis db 15 (flushed) or on the embedded default in ``tmp``."""
+    url = None
+    if backend == "redis":
+        redis.Redis.from_url(REDIS_TEST_URL).flushdb()
+        url = REDIS_TEST_URL
+    return Processes(service_env(tmp / "data", url, **extra), tmp)
 
 
 @pytest.fixture
-def embedded_processes(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[Processes]:
-    """Processes on the embedded default (filesystem broker, file results) in tmp_path."""
-    procs = Processes(service_env(tmp_path / "data", None), tmp_path)
-    yield procs
-    procs.stop_all()
-    if request.node.rep_call.failed if hasattr(request.node, "rep_call") else False:
+def make_processes(tmp_path: Path) -> Iterator[Callable[..., Processes]]:
+    """``make_processes(backend)``: a fresh Processes, stopped after the test."""
+    made: list[Processes] = []
+
+    def make(backend: str, **extra: str) -> Processes:
+        folder = tmp_path / f"{backend}{len(made)}"
+        folder.mkdir()
+        made.append(processes_for(backend, folder, **extra))
+        return made[-1]
+
+    yield make
+    for procs in made:
+        procs.stop_all()
         print(procs.log())
 
 
-@pytest.hookimpl(wrapper=True, tryfirst=True)
-def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) -> Any:
-    """Keep each phase's report on the item, so fixtures can print logs of a failed test."""
-    report = yield
-    setattr(item, f"rep_{report.when}", report)
-    return report
+@dataclass
+class Service:
+    backend: str
+    url: str
+    procs: Processes
+
+    def get(self, path: str, **kw: Any) -> httpx.Response:
+        return httpx.get(self.url + path, timeout=30, **kw)
+
+    def post(self, path: str, body: Any) -> httpx.Response:
+        return httpx.post(self.url + path, json=body, timeout=120)
+
+    def delete(self, path: str) -> httpx.Response:
+        return httpx.delete(self.url + path, timeout=30)
+
+    wait_for = staticmethod(wait_for)
+
+    def follow(self, path: str, timeout_s: float = 120.0) -> tuple[dict[str, Any], list[Any]]:
+        """Poll a job until it ends; return (final status, every status seen)."""
+        seen: list[dict[str, Any]] = []
+
+        def ended() -> dict[str, Any] | None:
+            status = self.get(path).json()
+            seen.append(status)
+            return status if status["status"] in ("succeeded", "failed", "cancelled") else None
+
+        return wait_for(ended, timeout_s, f"{path} to end", poll_s=0.05), seen
+
+
+def readyz(service_url: str) -> int:
+    try:
+        return httpx.get(f"{service_url}/readyz", timeout=5).status_code
+    except httpx.HTTPError:
+        return 0
+
+
+def ready(service_url: str) -> bool:
+    return readyz(service_url) == 200
+
+
+@pytest.fixture(scope="module", params=["redis", "embedded"])
+def service(request: pytest.FixtureRequest,
+            tmp_path_factory: pytest.TempPathFactory) -> Iterator[Service]:
+    """A running API and one worker, shared by a module's tests, on each backend."""
+    procs = processes_for(request.param, tmp_path_factory.mktemp(request.param))
+    try:
+        procs.worker()
+        url = procs.api()
+        wait_for(lambda: ready(url), 60, "a worker to report alive")
+        yield Service(request.param, url, procs)
+    finally:
+        procs.stop_all()
+        print(procs.log())

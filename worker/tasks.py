@@ -235,6 +235,7 @@ class Heartbeat(threading.Thread):
 
     def stop(self) -> None:
         self.stopped.set()
+        self.join(timeout=10)  # so no beat lands after the record is withdrawn
         self.store.forget_worker(self.worker)
 
 

@@ -1,0 +1,138 @@
+"""The whole life cycle over HTTP, with real worker and API processes, on Redis and embedded.
+
+Each test runs twice (the ``service`` fixture of tests/conftest.py): on the
+real Redis (db 15) and on the embedded default (filesystem broker, file
+results, job records on disk). Scenarios are small real ones (two spans, a
+short run, coarse meshes) so a run takes about a second.
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+
+import pytest
+
+pytestmark = pytest.mark.integration
+
+
+def solver_has(module: str, name: str) -> bool:
+    try:
+        return hasattr(importlib.import_module(module), name)
+    except ImportError:
+        return False
+
+
+needs_simulate = pytest.mark.skipif(not solver_has("solver.simulate", "simulate"),
+                                    reason="solver.simulate.simulate not there yet")
+needs_mapping = pytest.mark.skipif(not solver_has("solver.mapping", "mapping_from_scenario"),
+                                   reason="solver.mapping not there yet")
+
+SMALL = {"speed_kmh": 300,
+         "line": {"bridge": {"spans": 2, "span_length_m": 32}, "transition": {"length_m": 20},
+                  "subgrade_length_m": 30},
+         "settlement": {"kind": "pier", "pier": 3, "amplitude_mm": 5},
+         "run": {"distance_m": 40},
+         "solver": {"dt_s": 5e-4, "soil_element_size_m": 2.0, "girder_element_length_m": 4.0},
+         "outputs": {"decimate": 5}}
+SEARCH_2X1 = {"base": {k: v for k, v in SMALL.items() if k != "settlement"},
+              "speeds_kmh": [250, 350], "transition_lengths_m": [20],
+              "settlements": [{"kind": "pier", "pier": 3}],
+              "tolerance_mm": 5, "max_amplitude_mm": 20}
+SUMMARY_KEYS = {"wheel_load_reduction_rate_max", "wheel_rail_force_max_kN",
+                "wheel_rail_force_min_kN", "static_wheel_load_kN", "carbody_acc_max_ms2",
+                "sperling_index", "rail_displacement_max_mm", "limits", "margins", "governing",
+                "safe"}
+
+
+@needs_simulate
+def test_a_simulation_runs_to_succeeded_and_its_result_has_the_spec_fields(service):
+    accepted = service.post("/v1/simulations", SMALL)
+    assert accepted.status_code == 202
+    location = accepted.headers["Location"]
+    final, seen = service.follow(location)
+    assert final["status"] == "succeeded", final
+    progress = [s["progress"] for s in seen]
+    assert progress == sorted(progress) and 0.0 <= progress[0] and progress[-1] == 1.0
+    result = service.get(f"{location}/result").json()
+    assert SUMMARY_KEYS <= set(result["summary"])
+    assert result["scenario"]["line"]["bridge"]["spans"] == 2
+    assert len(result["per_wheel"]) == 4
+    histories = result["time_histories"]
+    assert len(histories["t_s"]) == len(histories["x_front_m"]) > 10
+    assert len(histories["wheel_rail_force_kN"]) == 4
+    assert result["meta"]["steps"] > 0
+    lean = service.get(f"{location}/result", params={"include_time_histories": "false"}).json()
+    assert "time_histories" not in lean and lean["summary"] == result["summary"]
+
+
+@needs_simulate
+def test_a_scenario_the_solver_rejects_ends_failed_with_its_code_and_message(service):
+    beyond = {**SMALL, "settlement": {"kind": "pier", "pier": 9, "amplitude_mm": 5}}
+    location = service.post("/v1/simulations", beyond).headers["Location"]
+    final, _ = service.follow(location)
+    assert final["status"] == "failed"
+    assert final["error"]["code"] == "invalid_model"
+    assert "pier" in final["error"]["message"] and final["error"]["field"] == "settlement.pier"
+    assert service.get(f"{location}/result").status_code == 409
+
+
+@needs_simulate
+def test_a_2x1_threshold_search_completes_with_partial_rows_seen_while_running(service):
+    accepted = service.post("/v1/threshold-searches", SEARCH_2X1)
+    assert accepted.status_code == 202
+    final, seen = service.follow(accepted.headers["Location"], timeout_s=300)
+    assert final["status"] == "succeeded", final
+    assert (final["runs_planned"], final["runs_done"], final["progress"]) == (2, 2, 1.0)
+    partial = [s for s in seen if s["status"] == "running" and s["runs_done"] == 1]
+    assert partial and len(partial[0]["partial"]["rows"]) == 1
+    assert partial[0]["progress"] == 0.5
+    result = service.get(accepted.headers["Location"] + "/result").json()
+    rows = result["rows"]
+    assert [(r["speed_kmh"], r["transition_length_m"]) for r in rows] == [(250, 20), (350, 20)]
+    for row in rows:
+        assert row["evaluated"] and {"amplitude_mm", "safe"} <= set(row["evaluated"][0])
+        assert row["threshold_mm"] is None or 0 <= row["threshold_mm"] <= 20
+
+
+@needs_simulate
+def test_a_running_simulation_can_be_cancelled(service):
+    long = {**SMALL, "run": {"distance_m": 2000}, "outputs": {"time_histories": False}}
+    location = service.post("/v1/simulations", long).headers["Location"]
+    running = lambda: service.get(location).json()["status"] == "running"  # noqa: E731
+    service.wait_for(running, 60, "the run to start")
+    assert service.delete(location).json()["status"] == "cancelled"
+    time.sleep(1.0)
+    assert service.get(location).json()["status"] == "cancelled"
+    assert service.get(f"{location}/result").status_code == 409
+
+
+def test_a_search_the_solver_rejects_ends_failed_naming_the_field(service):
+    bad = {**SEARCH_2X1, "settlements": [{"kind": "pier", "pier": 9}]}
+    final, _ = service.follow(service.post("/v1/threshold-searches", bad).headers["Location"])
+    assert final["status"] == "failed"
+    assert final["error"]["code"] == "invalid_model"
+    assert final["error"]["field"] == "settlements[0].pier"
+
+
+def test_vehicle_presets_come_from_a_worker_with_their_sources(service):
+    presets = service.get("/v1/presets/vehicles").json()
+    assert "CRH380A" in presets and presets["CRH380A"]["source"]
+    assert presets["CRH380A"]["carbody_mass_kg"] > 10_000
+
+
+@needs_mapping
+def test_a_mapping_is_answered_synchronously(service):
+    answer = service.post("/v1/mappings", SMALL)
+    assert answer.status_code == 200, answer.text
+    summary = answer.json()["summary"]
+    assert {"rail_down_max_mm", "rail_up_max_mm", "separated_springs"} <= set(summary)
+    assert summary["rail_down_max_mm"] > 0
+    rejected = service.post("/v1/mappings", {**SMALL, "settlement": {
+        "kind": "pier", "pier": 9, "amplitude_mm": 5}})
+    assert rejected.status_code == 422 and rejected.json()["detail"]["code"] == "invalid_model"
+
+
+def test_bad_input_is_422_over_the_wire_too(service):
+    answer = service.post("/v1/simulations", {**SMALL, "speed_kmh": -1})
+    assert answer.status_code == 422 and answer.json()["detail"][0]["field"] == "speed_kmh"
