@@ -192,7 +192,9 @@ def _beam_meshes(geometry: LineGeometry, layout: TrackLayout, track: TrackParame
     f = layout.fastener_x_m
     rail = beam_mesh([refine(f, mesh.rail_elements_per_bay)], [track.rail_E_Pa * track.rail_I_m4],
                      [track.rail_mass_kg_m], 0)
-    slab_nodes = [np.concatenate([[a], f[(f > a) & (f < b)], [b]]) for a, b in layout.slab_x_m]
+    per_bay = mesh.rail_elements_per_bay
+    slab_nodes = [refine(np.concatenate([[a], f[(f > a) & (f < b)], [b]]), per_bay)
+                  for a, b in layout.slab_x_m]
     slab = beam_mesh(slab_nodes, np.full(len(slab_nodes), 0.5 * track.slab_E_Pa * track.slab_I_m4),
                      np.full(len(slab_nodes), 0.5 * track.slab_density_kg_m3 * track.slab_width_m
                              * track.slab_thickness_m), rail.dofs.max() + 1)

@@ -85,7 +85,9 @@ def solve_contact(K0: sp.sparray, pieces: Pieces, load_N: NDArray[np.float64],
         ka = pieces.k_N_m * state
         K = K0 + Gt @ sp.diags_array(ka) @ pieces.G
         F = load_N + Gt @ (ka * s)
-        u = _factor(K).solve(F)
+        lu = _factor(K)
+        u = lu.solve(F)
+        u += lu.solve(F - K @ u)  # one step of iterative refinement (penalty-stiff layers)
         if not np.all(np.isfinite(u)):
             raise SingularSystemError("static solution is not finite (a floating part?)")
         new = _next_state(pieces.G @ u - s, state, pieces.compression_only, seen)

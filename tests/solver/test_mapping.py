@@ -1,0 +1,184 @@
+"""Settlement mapping: the seed §3.2 check, contact separation, settlement kinds."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import scipy.sparse.linalg as spla
+
+from solver.assembly import build_line_model
+from solver.errors import InvalidModelError
+from solver.mapping import (
+    GAP_TOL_M,
+    mapping_from_scenario,
+    settlement_gaps,
+    solve_contact,
+    solve_mapping,
+)
+from solver.scenario import LineSpec, Scenario, SettlementSpec, SolverSpec
+
+SEED_TABLE_1 = {"rail_down_max_mm": 5.036, "rail_up_max_mm": 0.027,
+                "fastener_tension_max_N": 927.182, "fastener_compression_max_N": 1074.99}
+
+
+@pytest.fixture(scope="module")
+def model():
+    return build_line_model(LineSpec(), SolverSpec())
+
+
+@pytest.fixture(scope="module")
+def fine():
+    return build_line_model(LineSpec(), SolverSpec(soil_element_size_m=0.25,
+                                                   girder_element_length_m=0.5,
+                                                   rail_elements_per_bay=2))
+
+
+@pytest.fixture(scope="module")
+def pier3(model):
+    return solve_mapping(model, SettlementSpec(kind="pier", pier=3, amplitude_mm=5.0))
+
+
+@pytest.fixture(scope="module")
+def bending(model):
+    return solve_mapping(model, SettlementSpec(kind="bending", amplitude_mm=20.0))
+
+
+def test_seed_table_1_pier_3_settles_5_mm(pier3, capsys):
+    ours = pier3.summary()
+    with capsys.disabled():
+        print("\nseed §3.2, 5 mm at pier 3     ours      seed Table 1")
+        for key, seed in SEED_TABLE_1.items():
+            print(f"  {key:28s} {ours[key]:9.3f} {seed:9.3f}")
+    assert ours["rail_down_max_mm"] == pytest.approx(5.036, rel=0.03)
+    assert ours["separated_springs"] == 0
+    assert pier3.residual < 1e-8
+
+
+def test_pier_3_fastener_force_peaks_at_the_girder_gaps(pier3):
+    f, x = pier3.fastener_force_N, pier3.rail_x_m
+    ok = np.isfinite(f)
+    f, x = f[ok], x[ok]
+    x_peak = x[np.argmax(np.abs(f))]
+    assert abs(x_peak - 64.0) < 1.0  # the gap over pier 3
+    for pier_x in (32.0, 96.0):  # the gaps over piers 2 and 4 stand out of the spans around them
+        near = np.abs(x - pier_x) < 1.0
+        spans = (np.abs(x - pier_x) > 4.0) & (np.abs(x - pier_x) < 12.0)
+        assert np.abs(f[near]).max() > 20 * np.abs(f[spans]).max()
+    assert np.abs(f[(x < 28.0) | (x > 100.0)]).max() < 0.01 * np.abs(f).max()
+
+
+def test_pier_3_girders_rotate_rigidly_and_the_rail_follows(pier3):
+    x, g = pier3.rail_x_m, pier3.girder_m
+    on_girder_2 = (x > 33.0) & (x < 63.0)
+    linear = 5e-3 * (x[on_girder_2] - 32.05) / 31.9
+    assert np.max(np.abs(g[on_girder_2] - linear)) < 2e-5
+    assert np.all(np.isnan(g[x > 160.0]))
+    assert np.max(np.abs(pier3.rail_m - np.nan_to_num(g, nan=0.0))[x < 150]) < 5e-5
+
+
+def test_small_pier_settlement_response_is_linear(model, pier3):
+    half = solve_mapping(model, SettlementSpec(kind="pier", pier=3, amplitude_mm=2.5))
+    assert np.allclose(2 * half.rail_m, pier3.rail_m, rtol=0, atol=1e-9)
+
+
+def test_no_settlement_changes_nothing(model):
+    r = solve_mapping(model, SettlementSpec(kind="none"))
+    assert np.max(np.abs(r.rail_m)) < 1e-12 and r.separated_springs == 0
+
+
+def test_bending_settlement_follows_the_ramp(model, bending):
+    g = model.geometry
+    x = bending.rail_x_m
+    far = (x > g.transition_end_x_m + 15.0) & (x < g.subgrade_end_x_m)
+    assert np.allclose(bending.rail_m[far], 20e-3, atol=0.2e-3)
+    bridge = x < g.abutment_x_m - 10.0
+    assert np.max(np.abs(bending.rail_m[bridge])) < 1e-5
+    mid = np.argmin(np.abs(x - (g.abutment_x_m + 0.5 * g.transition_length_m)))
+    assert bending.rail_m[mid] == pytest.approx(10e-3, abs=0.5e-3)
+
+
+def test_bending_track_hangs_and_the_contact_state_is_exact(model):
+    """Some springs separate; equilibrium holds; no single active spring can be removed."""
+    gap = settlement_gaps(model, SettlementSpec(kind="bending", amplitude_mm=20.0))
+    p = model.pieces
+    base = solve_contact(model.K_elements, p, model.track_gravity_N)
+    sol = solve_contact(model.K_elements, p, model.track_gravity_N, gap, active=base.active)
+    newly = base.active & ~sol.active
+    assert newly.sum() > 10 and sol.residual < 1e-8
+    e = p.G @ sol.u - gap
+    assert np.all(e[p.compression_only & sol.active] >= -GAP_TOL_M)  # active: compressed
+    assert np.all(e[p.compression_only & ~sol.active] <= GAP_TOL_M)  # separated: open
+    candidates = np.flatnonzero(p.compression_only & sol.active & p.of_kind("plate_soil"))
+    edge = candidates[np.argsort(np.min(np.abs(p.x_m[candidates, None] - p.x_m[newly][None]),
+                                        axis=1))[:3]]
+    for piece in edge:  # the springs right next to the separated zone
+        state = sol.active.copy()
+        state[piece] = False
+        K = model.K_elements + p.matrices(state)[0]
+        F = model.track_gravity_N + p.G.T @ (p.k_N_m * state * gap)
+        u = spla.spsolve(K.tocsc(), F)
+        assert (p.G @ u - gap)[piece] > GAP_TOL_M  # removed, it would penetrate: not admissible
+
+
+def test_profile_with_a_linear_ramp_reproduces_bending(model, bending):
+    g = model.geometry
+    ramp = SettlementSpec(kind="profile", piers_mm=[0.0] * 6,
+                          soil_points=[[g.abutment_x_m, 0.0], [g.transition_end_x_m, 20.0]])
+    r = solve_mapping(model, ramp)
+    assert np.allclose(r.rail_m, bending.rail_m, rtol=0, atol=1e-10)
+    assert r.separated_springs == bending.separated_springs
+
+
+def test_profile_of_piers_reproduces_a_pier_settlement(model, pier3):
+    r = solve_mapping(model, SettlementSpec(kind="profile", piers_mm=[0, 0, 5, 0, 0, 0]))
+    assert np.allclose(r.rail_m, pier3.rail_m, rtol=0, atol=1e-10)
+
+
+def test_rail_irregularity_interpolates_the_rail_change(pier3):
+    x = pier3.rail_x_m
+    assert np.allclose(pier3.rail_irregularity_m(x), pier3.rail_m, atol=1e-15)
+    mid = 0.5 * (x[100:110] + x[101:111])
+    w = pier3.rail_irregularity_m(mid)
+    assert np.all((w >= np.minimum(pier3.rail_m[100:110], pier3.rail_m[101:111]) - 1e-7)
+                  & (w <= np.maximum(pier3.rail_m[100:110], pier3.rail_m[101:111]) + 1e-7))
+    with pytest.raises(InvalidModelError):
+        pier3.rail_irregularity_m(np.array([x[-1] + 1.0]))
+
+
+@pytest.mark.parametrize("spec, field", [
+    (SettlementSpec(kind="pier", pier=7, amplitude_mm=5.0), "settlement.pier"),
+    (SettlementSpec(kind="pier", pier=0, amplitude_mm=5.0), "settlement.pier"),
+    (SettlementSpec(kind="pier", pier=3), "settlement.amplitude_mm"),
+    (SettlementSpec(kind="bending"), "settlement.amplitude_mm"),
+    (SettlementSpec(kind="profile", piers_mm=[1.0, 2.0]), "settlement.piers_mm"),
+    (SettlementSpec(kind="profile", soil_points=[[170.0, 1.0], [165.0, 2.0]]),
+     "settlement.soil_points"),
+])
+def test_impossible_settlements_name_the_field(model, spec, field):
+    with pytest.raises(InvalidModelError) as err:
+        solve_mapping(model, spec)
+    assert err.value.field == field
+
+
+def test_mapping_answer_is_plain_json():
+    answer = mapping_from_scenario(Scenario(settlement=SettlementSpec(kind="bending",
+                                                                      amplitude_mm=19.0)))
+    text = json.dumps(answer, allow_nan=False)
+    back = json.loads(text)
+    prof = back["settlement_profile"]
+    assert set(back) == {"scenario", "summary", "settlement_profile"}
+    assert len(prof["x_m"]) == len(prof["rail_mm"]) == len(prof["fastener_force_N"])
+    assert prof["girder_mm"][-1] is None and back["summary"]["rail_down_max_mm"] > 18.5
+    assert back["scenario"]["settlement"]["amplitude_mm"] == 19.0
+
+
+@pytest.mark.parametrize("settlement", [
+    SettlementSpec(kind="pier", pier=3, amplitude_mm=5.0),
+    SettlementSpec(kind="bending", amplitude_mm=20.0),
+])
+def test_halving_element_sizes_changes_the_peak_by_under_1_percent(model, fine, settlement):
+    coarse_peak = solve_mapping(model, settlement).summary()["rail_down_max_mm"]
+    fine_peak = solve_mapping(fine, settlement).summary()["rail_down_max_mm"]
+    assert fine_peak == pytest.approx(coarse_peak, rel=1e-2)
