@@ -41,6 +41,8 @@ RUNAWAY_M = 1.0  # assumption: any displacement beyond 1 m means the run has div
 NEWTON_TOL_M = 1e-14  # contact-compression step below which Newton has converged, m
 NEWTON_MAX_ITER = 40
 BLOCK_NODES = 32  # rail nodes whose K_eff^-1 columns are computed together (one multi-RHS solve)
+_gemv = la.get_blas_funcs("gemv", dtype=np.float64)
+_gesv = la.get_lapack_funcs("gesv", dtype=np.float64)
 
 
 @dataclass(frozen=True, slots=True)
@@ -109,6 +111,7 @@ class Recording:
     probe_dofs: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     field_dofs: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     field_every: int = 10
+    peak_dofs: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
 
 @dataclass(frozen=True, slots=True)
@@ -118,6 +121,7 @@ class History:
     contact_force_N, compression_m, rail_under_wheel_m : (n_t, m).
     probe_u, probe_a : (n_t, n_probe) displacement and acceleration at the probes.
     field_t_s : (n_f,) and field_u : (n_f, n_field) decimated displacement field.
+    peak_u : (n_peak,) largest |u| over the run at the peak DOFs.
     counters : steps, newton_iterations, solves, factorizations, column_solves, wall_s.
     """
 
@@ -129,9 +133,10 @@ class History:
     probe_a: NDArray[np.float64]
     field_t_s: NDArray[np.float64]
     field_u: NDArray[np.float64]
+    peak_u: NDArray[np.float64]
     u_final: NDArray[np.float64]
     v_final: NDArray[np.float64]
-    counters: dict[str, float]
+    counters: dict[str, float | str]
 
 
 class Factor:
@@ -170,6 +175,7 @@ class Factor:
         ab = np.zeros((bw + 1, self.n))
         ab[bw + coo.row[upper] - coo.col[upper], coo.col[upper]] = coo.data[upper]
         self._cb = la.cholesky_banded(ab, lower=False, check_finite=False)
+        (self._pbtrs,) = la.get_lapack_funcs(("pbtrs",), (self._cb,))
         self._perm = perm
         self._iperm = np.argsort(perm)
         self.factor_nnz = int((bw + 1) * self.n)
@@ -177,127 +183,172 @@ class Factor:
     def solve(self, b: NDArray[np.float64]) -> NDArray[np.float64]:
         if self.method == "splu":
             return self._lu.solve(b)
-        x = la.cho_solve_banded((self._cb, False), b[self._perm], check_finite=False)
+        x, info = self._pbtrs(self._cb, b[self._perm], lower=0)
+        if info != 0:
+            raise SingularSystemError(f"banded solve failed (LAPACK info {info})")
         return x[self._iperm]
 
 
-class _ColumnCache:
-    """Rows of K_eff^-1 (= columns, K_eff symmetric) at the wheel DOFs and, ring-buffered, at rail DOFs.
+class _ContactCoupler:
+    """The low-rank coupling: rows of K_eff^-1 (= columns, K_eff symmetric) at the contact DOFs.
 
-    Buffer rows 0..m-1 hold the wheel DOFs' rows; then ``cap`` blocks of
-    ``BLOCK_NODES`` rail nodes, block b in slot b mod cap.
+    Rail rows live in a ring buffer of ``cap`` slots, each holding the rows of
+    ``BLOCK_NODES + 1`` consecutive rail nodes (blocks overlap by one node), so
+    the four rows of any rail element are contiguous and used as a view. Block
+    b (elements starting at nodes bB .. bB+B-1) sits in slot b mod cap and is
+    computed by one multi-right-hand-side solve when first needed. The wheel
+    DOFs' rows are kept only on their support (the vehicle block).
     """
 
     def __init__(self, factor: Factor, n: int, rail_dofs: NDArray[np.int64],
                  path: ContactPath) -> None:
-        self.factor, self.rail_dofs = factor, rail_dofs
-        wheel = np.unique(path.dofs[:, :, 4])
+        self.factor, self.rail_dofs, self.path = factor, rail_dofs, path
         dof_node = np.full(n, -1)
         dof_node[rail_dofs.ravel()] = np.repeat(np.arange(rail_dofs.shape[0]), 2)
-        nodes = dof_node[path.dofs[:, :, :4]]  # (n_t, m, 4)
-        if np.any(nodes < 0):
-            raise InvalidModelError("contact DOFs must be rail DOFs")
-        self.blocks = nodes[:, :, ::2] // BLOCK_NODES  # (n_t, m, 2) block of each element's nodes
-        span = int(np.max(self.blocks.max(axis=(1, 2)) - self.blocks.min(axis=(1, 2))))
-        self.cap = span + 2
-        self.m_w = wheel.size
-        self.buf = np.zeros((self.m_w + 2 * BLOCK_NODES * self.cap, n))
+        first = dof_node[path.dofs[:, :, 0]]  # (n_t, m) first node of each contact's element
+        if np.any(first < 0) or np.any(dof_node[path.dofs[:, :, 2]] != first + 1):
+            raise InvalidModelError("contact DOFs must be [w, theta] of consecutive rail nodes")
+        self.block = first // BLOCK_NODES
+        self.cap = int(np.max(self.block.max(axis=1) - self.block.min(axis=1))) + 2
+        self.slot_rows = 2 * (BLOCK_NODES + 1)
+        self.buf = np.zeros((self.cap * self.slot_rows, n))
+        self.row0 = self.slot_rows * (self.block % self.cap) + 2 * (first % BLOCK_NODES)
         self.owner = np.full(self.cap, -1)
-        self.column_solves = 0
-        self._fill(np.arange(self.m_w), wheel)
-        comp = np.tile([0, 1], 2)
-        slot = self.blocks.repeat(2, axis=2) % self.cap  # (n_t, m, 4)
-        rail_rows = self.m_w + 2 * (BLOCK_NODES * slot + nodes % BLOCK_NODES) + comp
-        wheel_rows = np.searchsorted(wheel, path.dofs[:, :, 4])[:, :, None]
-        self.rows = np.concatenate([rail_rows, wheel_rows], axis=2)  # (n_t, m, 5)
+        wheel = np.unique(path.dofs[:, :, 4])
+        wheel_rows = self._solve(wheel)
+        self.support = np.flatnonzero(np.any(wheel_rows != 0.0, axis=0))
+        self.wheel_rows = np.ascontiguousarray(wheel_rows[:, self.support])
+        self.wheel_index = np.searchsorted(wheel, path.dofs[:, :, 4])  # (n_t, m)
+        self.wheel_col = np.searchsorted(self.support, path.dofs[:, :, 4])  # (n_t, m)
+        self.column_solves = wheel.size
+        self.m = path.n_contacts
+        self._ar4 = np.arange(4)
+        self._W = np.zeros((4 * self.m, self.m))  # block-diagonal rail coefficients
+        self._w_rows, self._w_cols = np.arange(4 * self.m), np.repeat(np.arange(self.m), 4)
 
-    def _fill(self, rows: NDArray[np.int64], dofs: NDArray[np.int64]) -> None:
+    def _solve(self, dofs: NDArray[np.int64]) -> NDArray[np.float64]:
         rhs = np.zeros((self.buf.shape[1], dofs.size))
         rhs[dofs, np.arange(dofs.size)] = 1.0
-        self.buf[rows] = self.factor.solve(rhs).T
-        self.column_solves += dofs.size
+        return self.factor.solve(rhs).T
 
-    def ensure(self, step: int) -> None:
-        blocks = self.blocks[step].ravel()
-        slots = blocks % self.cap
-        if np.all(self.owner[slots] == blocks):
-            return
-        for b in np.unique(blocks[self.owner[slots] != blocks]):
-            nodes = np.arange(b * BLOCK_NODES, min((b + 1) * BLOCK_NODES, self.rail_dofs.shape[0]))
-            s = b % self.cap
-            rows = self.m_w + 2 * (BLOCK_NODES * s + nodes[:, None] - b * BLOCK_NODES) + np.arange(2)
-            self._fill(rows.ravel(), self.rail_dofs[nodes].ravel())
-            self.owner[s] = b
+    def _load(self, b: int) -> None:
+        nodes = np.arange(b * BLOCK_NODES, min((b + 1) * BLOCK_NODES + 1, self.rail_dofs.shape[0]))
+        s = b % self.cap
+        dofs = self.rail_dofs[nodes].ravel()
+        self.buf[s * self.slot_rows: s * self.slot_rows + dofs.size] = self._solve(dofs)
+        self.column_solves += dofs.size
+        self.owner[s] = b
+
+    def flexibility(self, step: int) -> NDArray[np.float64]:
+        """(m, m) F_ij = c_i K_eff^-1 c_j^T at this time level (loads blocks as needed)."""
+        blocks = self.block[step]
+        if np.any(self.owner[blocks % self.cap] != blocks):
+            for b in np.unique(blocks[self.owner[blocks % self.cap] != blocks]):
+                self._load(int(b))
+        dofs, coeff = self.path.dofs[step], self.path.coeff[step]
+        rows = (self.row0[step][:, None] + self._ar4).ravel()  # (4m,)
+        rail = self.buf[rows[:, None], dofs[:, :4].ravel()[None, :]]  # (4m, 4m): [(j,b), (i,a)]
+        self._W[self._w_rows, self._w_cols] = coeff[:, :4].ravel()
+        F = self._W.T @ rail @ self._W  # F[j, i]; symmetric
+        wheel = self.wheel_rows[self.wheel_index[step]][:, self.wheel_col[step]]
+        return F + wheel  # the wheel coefficient is +1; rail-wheel blocks of K_eff^-1 vanish
+
+    def correct(self, step: int, u: NDArray[np.float64], force: NDArray[np.float64]) -> None:
+        """u -= sum_i P_i K_eff^-1 c_i^T, in place (rank-m update)."""
+        coeff = self.path.coeff[step]
+        for i, r0 in enumerate(self.row0[step]):
+            _gemv(-force[i], self.buf[r0:r0 + 4].T, coeff[i, :4], 1.0, u, overwrite_y=True)
+        u[self.support] -= force @ self.wheel_rows[self.wheel_index[step]]
 
 
 def _solve_contacts(d0: NDArray, F: NDArray, G: float, dz0: NDArray, t: float,
                     step: int) -> tuple[NDArray, int]:
-    """Newton with backtracking on g(dz) = dz + F P(dz) - d0 = 0 (m unknowns)."""
-    dz = dz0.copy()
+    """Newton with backtracking on g(dz) = dz + F P(dz) - d0 = 0 (m unknowns).
+
+    Converged when |g| <= NEWTON_TOL_M: g is in metres of compression, and the
+    Jacobian I + F dP/dz has eigenvalues >= 1, so the error in dz is below |g|.
+    """
+    dz = dz0
     eye = np.eye(d0.size)
     g = dz + F @ hertz_force(dz, G) - d0
-    for it in range(1, NEWTON_MAX_ITER + 1):
-        J = eye + F * hertz_stiffness(dz, G)[None, :]
-        delta = np.linalg.solve(J, -g)
-        lam, norm0 = 1.0, np.linalg.norm(g)
+    for it in range(NEWTON_MAX_ITER + 1):
+        norm0 = np.max(np.abs(g))
+        if norm0 <= NEWTON_TOL_M:
+            return dz, it
+        _, _, delta, info = _gesv(eye + F * hertz_stiffness(dz, G)[None, :], -g)
+        if info != 0:
+            raise ConvergenceError(f"singular contact Jacobian at t = {t:.6f} s (step {step})")
+        lam = 1.0
         while True:
             trial = dz + lam * delta
             g_trial = trial + F @ hertz_force(trial, G) - d0
-            if np.linalg.norm(g_trial) < norm0 or lam < 1e-6 or norm0 == 0.0:
+            if np.max(np.abs(g_trial)) < norm0 or lam < 1e-6:
                 break
             lam *= 0.5
         dz, g = trial, g_trial
-        if np.max(np.abs(lam * delta)) <= NEWTON_TOL_M:
-            return dz, it
     raise ConvergenceError(f"wheel-rail contact Newton did not converge at t = {t:.6f} s "
                            f"(step {step})")
 
 
 def check_state(values: NDArray[np.float64], t: float, step: int) -> None:
     """Raise DivergenceError if ``values`` is non-finite or beyond RUNAWAY_M."""
-    if not np.all(np.isfinite(values)):
+    peak = np.max(np.abs(values)) if values.size else 0.0
+    if peak <= RUNAWAY_M:
+        return
+    if not np.isfinite(peak):
         raise DivergenceError(f"non-finite state at t = {t:.6f} s (step {step})", time_s=t, step=step)
-    if values.size and np.max(np.abs(values)) > RUNAWAY_M:
-        raise DivergenceError(f"runaway displacement above {RUNAWAY_M} m at t = {t:.6f} s "
-                              f"(step {step})", time_s=t, step=step)
+    raise DivergenceError(f"runaway displacement above {RUNAWAY_M} m at t = {t:.6f} s "
+                          f"(step {step})", time_s=t, step=step)
 
 
 class Recorder:
-    """Preallocated output arrays filled step by step (shared by both integrators)."""
+    """Preallocated output arrays filled step by step (shared by both integrators).
 
-    def __init__(self, n_steps: int, dt: float, m: int, rec: Recording,
+    Per step it keeps only the contact compressions and the wheel displacements;
+    contact forces and the rail displacement under each wheel
+    (``z_wheel - dz - r``) follow after the run, vectorised.
+    """
+
+    def __init__(self, n_steps: int, dt: float, path: ContactPath | None, rec: Recording,
                  progress: Callable[[float], None] | None) -> None:
         n_t = n_steps + 1
-        self.rec, self.dt, self.n_steps, self.progress = rec, dt, n_steps, progress
-        self.force = np.zeros((n_t, m))
+        m = path.n_contacts if path is not None else 0
+        self.rec, self.dt, self.n_steps, self.progress, self.path = rec, dt, n_steps, progress, path
         self.dz = np.zeros((n_t, m))
-        self.rail = np.zeros((n_t, m))
+        self.wheel_u = np.zeros((n_t, m))
         self.pu = np.zeros((n_t, rec.probe_dofs.size))
         self.pa = np.zeros((n_t, rec.probe_dofs.size))
-        self.field_steps = np.arange(0, n_t, max(rec.field_every, 1))
+        self.every_field = max(rec.field_every, 1)
+        self.field_steps = np.arange(0, n_t, self.every_field)
         self.fu = np.zeros((self.field_steps.size if rec.field_dofs.size else 0, rec.field_dofs.size))
-        self.every = max(1, n_steps // 100)
+        self.peak = np.zeros(rec.peak_dofs.size)
+        self.every = max(1, -(-n_steps // 95))
         self.started = time.perf_counter()
 
-    def store(self, step: int, u: NDArray, a: NDArray, path: ContactPath | None,
-              dz: NDArray | None) -> None:
-        if path is not None and dz is not None:
+    def store(self, step: int, u: NDArray, a: NDArray, dz: NDArray | None) -> None:
+        if self.path is not None:
             self.dz[step] = dz
-            self.force[step] = hertz_force(dz, path.hertz_G)
-            self.rail[step] = path.rail_displacement(step, u)
+            self.wheel_u[step] = u[self.path.dofs[step, :, 4]]
         self.pu[step] = u[self.rec.probe_dofs]
         self.pa[step] = a[self.rec.probe_dofs]
-        if self.fu.shape[0] and step % max(self.rec.field_every, 1) == 0:
-            self.fu[step // max(self.rec.field_every, 1)] = u[self.rec.field_dofs]
+        if self.peak.size:
+            np.maximum(self.peak, np.abs(u[self.rec.peak_dofs]), out=self.peak)
+        if self.fu.shape[0] and step % self.every_field == 0:
+            self.fu[step // self.every_field] = u[self.rec.field_dofs]
         if self.progress is not None and step > 0 and (step % self.every == 0 or step == self.n_steps):
             self.progress(step / self.n_steps)
 
-    def history(self, u: NDArray, v: NDArray, counters: dict[str, float]) -> History:
+    def history(self, u: NDArray, v: NDArray, counters: dict[str, float | str]) -> History:
         counters["wall_s"] = time.perf_counter() - self.started
         t = self.dt * np.arange(self.n_steps + 1)
-        return History(t, self.force, self.dz, self.rail, self.pu, self.pa,
+        if self.path is not None:
+            force = hertz_force(self.dz, self.path.hertz_G)
+            rail = self.wheel_u - self.dz - self.path.irregularity_m
+        else:
+            force, rail = self.dz, self.wheel_u
+        return History(t, force, self.dz, rail, self.pu, self.pa,
                        t[self.field_steps] if self.fu.shape[0] else np.zeros(0), self.fu,
-                       u, v, counters)
+                       self.peak, u, v, counters)
 
 
 def initial_acceleration(system: LinearSystem, u0: NDArray, v0: NDArray,
@@ -347,24 +398,44 @@ class RunInput:
 
 
 class StepBase:
-    """Newmark bookkeeping shared by the fast and the reference integrator."""
+    """Newmark bookkeeping shared by the fast and the reference integrator.
+
+    The effective load ``f + M (a0 u + a2 v + a3 a) + C (a1 u + a4 v + a5 a)``
+    is one sparse product of ``[M C]`` with a stacked work vector.
+    """
 
     def __init__(self, run: RunInput) -> None:
         self.run = run
         self.a = run.scheme.coefficients(run.dt_s)
-        self.M, self.C, self.f = run.system.M, run.system.C, run.system.f_N
+        self.n, self.f = run.system.n_dof, run.system.f_N
+        self.MC = sp.csr_array(sp.hstack([run.system.M, run.system.C], format="csr"))
+        self.work = np.zeros(2 * self.n)
+        self.tmp = np.zeros(self.n)
 
     def rhs(self, u: NDArray, v: NDArray, acc: NDArray, step: int) -> NDArray:
-        a = self.a
-        r = self.f + self.M @ (a[0] * u + a[2] * v + a[3] * acc) + self.C @ (a[1] * u + a[4] * v + a[5] * acc)
+        a, n, w, tmp = self.a, self.n, self.work, self.tmp
+        for k, (cu, cv, ca) in enumerate(((a[0], a[2], a[3]), (a[1], a[4], a[5]))):
+            part = w[k * n:(k + 1) * n]
+            np.multiply(u, cu, out=part)
+            part += np.multiply(v, cv, out=tmp)
+            part += np.multiply(acc, ca, out=tmp)
+        r = self.MC @ w
+        r += self.f
         if self.run.forces is not None:
             self.run.forces.add_to(step, r)
         return r
 
     def update(self, u_new: NDArray, u: NDArray, v: NDArray, acc: NDArray) -> tuple[NDArray, NDArray]:
+        """Velocity and acceleration at the new time level (new arrays; inputs untouched)."""
         a = self.a
-        acc_new = a[0] * (u_new - u) - a[2] * v - a[3] * acc
-        return v + a[6] * acc + a[7] * acc_new, acc_new
+        acc_new = np.subtract(u_new, u)
+        acc_new *= a[0]
+        acc_new -= np.multiply(v, a[2], out=self.tmp)
+        acc_new -= np.multiply(acc, a[3], out=self.tmp)
+        v_new = np.multiply(acc, a[6])
+        v_new += v
+        v_new += np.multiply(acc_new, a[7], out=self.tmp)
+        return v_new, acc_new
 
 
 def integrate_fast(run: RunInput, progress: Callable[[float], None] | None = None,
@@ -378,40 +449,34 @@ def integrate_fast(run: RunInput, progress: Callable[[float], None] | None = Non
     n, path = run.system.n_dof, run.contacts
     if factor is None:
         factor = Factor(run.system.effective_stiffness(run.scheme, run.dt_s), method)
-    m = path.n_contacts if path is not None else 0
-    rec = Recorder(run.n_steps, run.dt_s, m, run.recording, progress)
+    rec = Recorder(run.n_steps, run.dt_s, path, run.recording, progress)
     u, v, acc, dz = run.start()
-    rec.store(0, u, acc, path, dz)
-    cache = None
+    rec.store(0, u, acc, dz)
+    coupler = None
     if path is not None:
         if run.rail_dofs is None:
             raise InvalidModelError("rail_dofs are needed to couple contacts")
-        cache = _ColumnCache(factor, n, run.rail_dofs, path)
-        gathered = np.empty((5 * m, n))
+        coupler = _ContactCoupler(factor, n, run.rail_dofs, path)
+        dz_old = dz
     newton = 0
     for step in range(1, run.n_steps + 1):
         t = step * run.dt_s
         u_new = factor.solve(stepper.rhs(u, v, acc, step))
-        if path is not None:
-            check_state(u_new[path.dofs[step]], t, step)
-            cache.ensure(step)
-            dofs, coeff = path.dofs[step].ravel(), path.coeff[step]
-            np.take(cache.buf, cache.rows[step].ravel(), axis=0, out=gathered)
-            S = gathered[:, dofs].reshape(m, 5, m, 5)
-            F = np.einsum("ia,jbia,jb->ij", coeff, S, coeff)
-            d0 = np.einsum("ij,ij->i", coeff, u_new[path.dofs[step]]) - path.irregularity_m[step]
+        if coupler is not None:
+            d0 = path.compression(step, u_new)
             check_state(d0, t, step)
-            dz, it = _solve_contacts(d0, F, path.hertz_G, dz, t, step)
+            guess = 2.0 * dz - dz_old  # linear predictor in time
+            dz_old = dz
+            dz, it = _solve_contacts(d0, coupler.flexibility(step), path.hertz_G, guess, t, step)
             newton += it
-            u_new -= (coeff * hertz_force(dz, path.hertz_G)[:, None]).ravel() @ gathered
-            check_state(u_new[dofs], t, step)
+            coupler.correct(step, u_new, hertz_force(dz, path.hertz_G))
         if step % 100 == 0:
             check_state(u_new, t, step)
         v, acc = stepper.update(u_new, u, v, acc)
         u = u_new
-        rec.store(step, u, acc, path, dz)
+        rec.store(step, u, acc, dz)
     check_state(u, run.n_steps * run.dt_s, run.n_steps)
     counters = {"steps": run.n_steps, "newton_iterations": newton, "solves": run.n_steps,
-                "factorizations": 1, "column_solves": cache.column_solves if cache else 0,
-                "dofs": n}
+                "factorizations": 1, "column_solves": coupler.column_solves if coupler else 0,
+                "dofs": n, "factorization": factor.method}
     return rec.history(u, v, counters)

@@ -74,10 +74,9 @@ def integrate_reference(run: RunInput, progress: Callable[[float], None] | None 
     stepper = StepBase(run)
     K_eff = run.system.effective_stiffness(run.scheme, run.dt_s)
     path = run.contacts
-    m = path.n_contacts if path is not None else 0
-    rec = Recorder(run.n_steps, run.dt_s, m, run.recording, progress)
+    rec = Recorder(run.n_steps, run.dt_s, path, run.recording, progress)
     u, v, acc, dz = run.start()
-    rec.store(0, u, acc, path, dz)
+    rec.store(0, u, acc, dz)
     newton = factorizations = 0
     for step in range(1, run.n_steps + 1):
         t = step * run.dt_s
@@ -91,7 +90,7 @@ def integrate_reference(run: RunInput, progress: Callable[[float], None] | None 
         check_state(u_new, t, step)
         v, acc = stepper.update(u_new, u, v, acc)
         u = u_new
-        rec.store(step, u, acc, path, dz)
+        rec.store(step, u, acc, dz)
     counters = {"steps": run.n_steps, "newton_iterations": newton, "solves": factorizations,
                 "factorizations": factorizations, "column_solves": 0, "dofs": run.system.n_dof}
     return rec.history(u, v, counters)

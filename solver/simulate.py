@@ -20,6 +20,7 @@ import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
 import solver
+from solver.assembly import build_line_model
 from solver.contact import ContactPath, contact_path, hertz_compression, hertz_constant
 from solver.errors import InvalidModelError, ResourceLimitError, SingularSystemError
 from solver.integrate import (
@@ -31,10 +32,14 @@ from solver.integrate import (
     RunInput,
     integrate_fast,
 )
-from solver.irregularity import Profile
+from solver.irregularity import FunctionProfile, Profile, SumProfile, build_irregularity
+from solver.mapping import MappingResult, solve_mapping
 from solver.model import Structure
 from solver.reference import integrate_reference
-from solver.vehicle import TrainModel
+from solver.safety import RunSignals, assess
+from solver.scenario import Scenario, to_dict
+from solver.stockwell import decimated_s_transform
+from solver.vehicle import TrainModel, build_train, resolve_vehicle
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,6 +117,7 @@ class DynamicResult:
     girder_midspan_m : (n_spans, n_t).
     static_wheel_load_N : (m,).
     rail_field_x_m (n_nodes,), rail_field_t_s (n_f,), rail_field_m (n_f, n_nodes): optional.
+    soil_surface_peak_m : largest |displacement| of the soil surface over the run (None: no soil).
     """
 
     t_s: NDArray[np.float64]
@@ -125,6 +131,7 @@ class DynamicResult:
     rail_field_x_m: NDArray[np.float64]
     rail_field_t_s: NDArray[np.float64]
     rail_field_m: NDArray[np.float64]
+    soil_surface_peak_m: float | None
     history: History
 
 
@@ -172,7 +179,7 @@ def run_dynamics(model: CoupledModel, profile: Profile, geometry: RunGeometry, *
     rail_w = s.rail.dofs[:, 0]
     probes = np.concatenate([model.n_structure + train.carbody_dofs.ravel(), s.girder_midspan_dofs])
     recording = Recording(probes.astype(np.int64), rail_w if field_every else rail_w[:0],
-                          max(field_every, 1))
+                          max(field_every, 1), s.soil_surface_dofs.astype(np.int64))
     u0 = static_start(model, path)
     run = RunInput(model.system, geometry.dt_s, geometry.n_steps, u0, np.zeros_like(u0),
                    np.zeros_like(u0), path, None, s.rail.dofs, recording, NEWMARK[newmark])
@@ -196,4 +203,109 @@ def _result(model: CoupledModel, geometry: RunGeometry, hist: History,
         hist.t_s, geometry.x_front_m(), hist.contact_force_N.T, hist.rail_under_wheel_m.T,
         hist.compression_m.T, carbody, hist.probe_u[:, n_c:].T, train.static_wheel_load_N,
         model.structure.rail.x_m if field_every else np.zeros(0), hist.field_t_s, hist.field_u,
-        hist)
+        float(hist.peak_u.max()) if hist.peak_u.size else None, hist)
+
+
+LEAD_IN_M = 10.0  # assumption: the leading wheel starts 10 m before the line (transient settles)
+END_CLEARANCE_M = 10.0  # assumption: no wheel comes within 10 m of a rail end (as solver.line)
+
+
+def plan_run(scenario: Scenario, train: TrainModel) -> tuple[RunGeometry, tuple[float, float]]:
+    """Run geometry and the track extension (left, right) it needs beyond the line, m.
+
+    Default start: the leading wheel ``LEAD_IN_M`` before the line's first end in the
+    running direction; the extensions keep every wheel ``END_CLEARANCE_M`` from the rail
+    ends over the whole run.
+    """
+    line = scenario.line
+    x_end = line.bridge.spans * line.bridge.span_length_m + line.subgrade_length_m
+    sign = 1 if line.direction == "bridge_to_subgrade" else -1
+    start = scenario.run.start_m
+    if start is None:
+        start = -LEAD_IN_M if sign > 0 else x_end + LEAD_IN_M
+    geometry = RunGeometry(float(start), sign, scenario.speed_ms, scenario.run.distance_m,
+                           scenario.solver.dt_s)
+    front = geometry.x_front_start_m + sign * np.array([0.0, geometry.distance_m])
+    rear = front - sign * float(train.wheel_offset_m.max())
+    lo, hi = min(front.min(), rear.min()), max(front.max(), rear.max())
+    return geometry, (max(END_CLEARANCE_M, END_CLEARANCE_M - lo),
+                      max(END_CLEARANCE_M, hi - x_end + END_CLEARANCE_M))
+
+
+def run_signals(result: DynamicResult, speed_ms: float) -> RunSignals:
+    """The safety assessment's view of a run (SI units)."""
+    girder = result.girder_midspan_m
+    return RunSignals(
+        t_s=result.t_s, x_front_m=result.x_front_m, wheel_rail_force_N=result.wheel_rail_force_N,
+        static_wheel_load_N=result.static_wheel_load_N,
+        carbody_acc_ms2=result.carbody_acc_ms2[:, 0, :], speed_ms=speed_ms,
+        rail_displacement_max_m=float(np.max(result.rail_under_wheel_m)),
+        girder_displacement_max_m=float(np.max(np.abs(girder))) if girder.size else None,
+        soil_displacement_max_m=result.soil_surface_peak_m)
+
+
+def _rounded(a: NDArray[np.float64], scale: float = 1.0, digits: int = 6) -> list:
+    """Plain nested lists of ``a * scale`` rounded to ``digits`` significant-ish decimals."""
+    return np.round(np.asarray(a) * scale, digits).tolist()
+
+
+def time_histories(result: DynamicResult, decimate: int) -> dict[str, Any]:
+    """SPEC 3.2 time histories, every ``decimate``-th time level, plain lists."""
+    k = max(1, int(decimate))
+    acc = result.carbody_acc_ms2[:, :, ::k]
+    return {
+        "t_s": _rounded(result.t_s[::k], digits=7),
+        "x_front_m": _rounded(result.x_front_m[::k], digits=5),
+        "wheel_rail_force_kN": _rounded(result.wheel_rail_force_N[:, ::k], 1e-3, 5),
+        "carbody_acc_ms2": _rounded(acc[0, 0], digits=6),
+        "carbody_acc_points_ms2": _rounded(acc.reshape(-1, acc.shape[-1]), digits=6),
+        "rail_displacement_under_wheel_mm": _rounded(result.rail_under_wheel_m[:, ::k], 1e3, 6),
+        "girder_midspan_mm": _rounded(result.girder_midspan_m[:, ::k], 1e3, 6),
+    }
+
+
+def _scenario_profile(scenario: Scenario, structure: Structure, mapping: MappingResult) -> Profile:
+    rail = structure.rail
+    geometric = build_irregularity(scenario.irregularity, rail.x_min_m, rail.x_max_m - rail.x_min_m)
+    return SumProfile((FunctionProfile(mapping.rail_irregularity_m), geometric))
+
+
+def _settlement_profile(mapping: MappingResult) -> dict[str, Any]:
+    profile = mapping.to_json()["settlement_profile"]
+    return {key: profile[key] for key in ("x_m", "rail_mm", "fastener_force_N")}
+
+
+def simulate(scenario: Scenario, progress: Callable[[float], None] | None = None) -> dict:
+    """One coupled run of a scenario: the SPEC section 3.2 result as plain JSON."""
+    started = time.perf_counter()
+    train = build_train(resolve_vehicle(scenario.vehicle), scenario.train.cars)
+    geometry, extension = plan_run(scenario, train)
+    line_model = build_line_model(scenario.line, scenario.solver, extension_m=extension)
+    mapping = solve_mapping(line_model, scenario.settlement)
+    structure = line_model.structure(mapping.active)
+    model = couple(structure, train)
+    out = scenario.outputs
+    result = run_dynamics(model, _scenario_profile(scenario, structure, mapping), geometry,
+                          newmark=scenario.solver.newmark,
+                          field_every=max(1, out.decimate) if out.rail_space_time else 0,
+                          progress=progress, max_steps=scenario.solver.max_steps)
+    verdict = assess(run_signals(result, geometry.speed_ms), overrides=scenario.limits)
+    answer: dict[str, Any] = {"scenario": to_dict(scenario), **verdict}
+    if out.time_histories:
+        answer["time_histories"] = time_histories(result, out.decimate)
+    answer["settlement_profile"] = _settlement_profile(mapping)
+    if out.s_transform:
+        answer["s_transform"] = decimated_s_transform(result.wheel_rail_force_N[0] * 1e-3,
+                                                      1.0 / geometry.dt_s)
+    if out.rail_space_time:
+        answer["rail_space_time"] = {"x_m": _rounded(result.rail_field_x_m, digits=4),
+                                     "t_s": _rounded(result.rail_field_t_s, digits=7),
+                                     "rail_mm": _rounded(result.rail_field_m, 1e3, 5)}
+    counters = result.history.counters
+    answer["meta"] = {"solver_version": solver.__version__, "steps": int(counters["steps"]),
+                      "dofs": int(model.system.n_dof), "wall_s": time.perf_counter() - started,
+                      "dynamics_wall_s": counters["wall_s"],
+                      "newton_iterations": int(counters["newton_iterations"]),
+                      "factorization": counters.get("factorization", ""),
+                      "structure": dict(structure.info)}
+    return answer
