@@ -255,9 +255,9 @@ def _pieces(geometry: LineGeometry, layout: TrackLayout, meshes: LineMeshes,
                           window_m=np.array([[geometry.abutment_x_m, geometry.subgrade_end_x_m]])),
         # bridge side: rigid bed, the track continues as over a girder's bearing (assumption)
         distributed_layer(plate, None, k_il, c_il, "plate_bed", True,
-                          window_m=np.array([[geometry.x_min_m, 0.0]])),
+                          window_m=np.array([[-np.inf, 0.0]])),
         distributed_layer(plate, None, k_bed, c_bed, "plate_bed", True,
-                          window_m=np.array([[geometry.subgrade_end_x_m, geometry.x_max_m]])),
+                          window_m=np.array([[geometry.subgrade_end_x_m, np.inf]])),
     ]
     k_b = track.bearing_stiffness_N_m
     for i, ends in enumerate(geometry.girder_x_m):

@@ -31,7 +31,6 @@ from solver.materials import (
 )
 from solver.scenario import LineSpec
 
-REAR_WHEEL_CLEARANCE_M = 10.0  # assumption: rear wheel starts 10 m inside the rail's end
 _TOL = 1e-9
 
 
@@ -102,18 +101,6 @@ def _positive(value: float, name: str) -> None:
         raise InvalidModelError(f"{name}: must be positive", field=name)
 
 
-def default_front_start_m(geometry: LineGeometry, rail_x_m: tuple[float, float],
-                          train_length_m: float) -> float:
-    """Default front-wheel start: the rear wheel ``REAR_WHEEL_CLEARANCE_M`` inside the rail.
-
-    rail_x_m : (x_min, x_max) of the rail; train_length_m : first to last axle, m.
-    Towards +x for ``bridge_to_subgrade``, towards -x otherwise.
-    """
-    if geometry.direction == "bridge_to_subgrade":
-        return rail_x_m[0] + REAR_WHEEL_CLEARANCE_M + train_length_m
-    return rail_x_m[1] - REAR_WHEEL_CLEARANCE_M - train_length_m
-
-
 @dataclass(frozen=True, slots=True)
 class TrackLayout:
     """Slabs, base plates and fasteners along the line.
@@ -130,12 +117,20 @@ class TrackLayout:
 
 
 def track_layout(geometry: LineGeometry, track: TrackParameters) -> TrackLayout:
-    """Lay slabs (free joints), base plates and fasteners over every track stretch."""
+    """Lay slabs (free joints), base plates and fasteners over every track stretch.
+
+    Off the bridge, slabs are laid from the structure's end outward, so the track
+    may run up to one slab beyond ``x_min_m`` / ``x_max_m``.
+    """
     stretches = [((geometry.x_min_m, -0.5 * track.girder_gap_m), 0)]
     stretches += [((float(a), float(b)), 1) for a, b in geometry.girder_x_m]
     stretches += [((geometry.abutment_x_m + 0.5 * track.girder_gap_m, geometry.x_max_m), 2)]
     slabs, plates, regions = [], [], []
+    pitch = track.slab_length_m + track.slab_joint_gap_m
     for (a, b), region in stretches:
+        if region != 1:  # off the bridge: whole slabs counted from the structure's end
+            n = np.ceil((b - a) / pitch - 1e-9)
+            a, b = (b - n * pitch, b) if region == 0 else (a, a + n * pitch)
         s = _slabs_on(a, b, track)
         per_plate = int(round(track.slabs_per_base_plate_bridge if region == 1
                               else track.slabs_per_base_plate_subgrade))

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from solver.assembly import (
     beam_matrices,
@@ -95,3 +96,32 @@ def test_bad_mesh_options_name_the_field(mesh, name):
     with pytest.raises(InvalidModelError) as err:
         build_line_model(LineSpec(), mesh)
     assert err.value.field == name
+
+
+WHEELBASE_OFFSETS_M = np.array([0.0, 2.5, 17.5, 20.0])  # CRH380A: 2 lt = 2.5 m, 2 lc = 17.5 m
+
+
+def _rail_under_wheels(model, x_wheels):
+    F = np.zeros(model.n_dof)
+    dofs, w = model.rail.interpolation(x_wheels)
+    np.add.at(F, dofs.ravel(), (61.7e3 * w).ravel())  # static wheel load, REFERENCE §1
+    u = spla.spsolve(model.stiffness().tocsc(), F)
+    return np.sum(w * u[dofs], axis=1)
+
+
+@pytest.mark.parametrize("front_m", [-10.0, 246.0])  # default first and last positions (256 m)
+def test_track_ends_are_far_enough_from_the_train(front_m):
+    short = build_line_model(LineSpec(), SolverSpec(), extension_m=(40.0, 10.0))
+    long = build_line_model(LineSpec(), SolverSpec(), extension_m=(160.0, 160.0))
+    wheels = front_m - WHEELBASE_OFFSETS_M
+    w_short, w_long = _rail_under_wheels(short, wheels), _rail_under_wheels(long, wheels)
+    assert np.all(w_long > 1e-4)
+    assert w_short == pytest.approx(w_long, rel=1e-4)  # measured: 8e-7 (start), 5e-9 (end)
+
+
+def test_static_rail_deflection_under_a_car(model):
+    """Magnitudes (SPEC §2.1): girder-dominated on the bridge, soil-dominated on the subgrade."""
+    mid_span_3 = _rail_under_wheels(model, 80.0 + 8.75 + np.array([1.25, -1.25, -16.25, -18.75]))
+    subgrade = _rail_under_wheels(model, 220.0 + 8.75 + np.array([1.25, -1.25, -16.25, -18.75]))
+    assert 0.4e-3 < mid_span_3.max() < 1.0e-3
+    assert 0.8e-3 < subgrade.max() < 2.0e-3

@@ -1,0 +1,66 @@
+"""Viscoelastic boundary: spring and dashpot values and where they sit (REFERENCE §6)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from solver.boundary import tributary_lengths, viscoelastic_boundary
+from solver.elements.springs import assemble_pieces
+from solver.line import line_geometry, soil_mesh
+from solver.materials import track_parameters
+from solver.scenario import LineSpec
+
+TRACK = track_parameters()
+
+
+@pytest.fixture(scope="module")
+def soil():
+    return soil_mesh(line_geometry(LineSpec(), TRACK), TRACK, 0.5, 0)
+
+
+@pytest.fixture(scope="module")
+def pieces(soil):
+    return assemble_pieces(viscoelastic_boundary(soil, TRACK), soil.n_dof)
+
+
+def test_tributary_lengths_sum_to_the_edge():
+    z = np.array([0.0, 0.4, 0.85, 1.3, 3.1])
+    assert tributary_lengths(z).sum() == pytest.approx(3.1)
+    assert tributary_lengths(z)[0] == pytest.approx(0.2)
+
+
+def test_bottom_springs_and_dashpots_follow_the_simplified_form(soil, pieces):
+    nz, nx = soil.shape
+    H = soil.z_nodes_m[-1]
+    bottom = soil.materials[soil.material[-1, 10]]
+    node = soil.node_id(nz, 10)
+    area = 0.5 * (soil.x_nodes_m[11] - soil.x_nodes_m[9]) * soil.thickness_m
+    rows = pieces.G.tocsc()
+    vertical = rows[:, [2 * node + 1]].nonzero()[0]
+    horizontal = rows[:, [2 * node]].nonzero()[0]
+    cp, cs = bottom.wave_speeds_m_s
+    G = bottom.shear_modulus_Pa
+    assert pieces.k_N_m[vertical] == pytest.approx([1.0 * G / H * area])  # alpha_N = 1.0
+    assert pieces.c_Ns_m[vertical] == pytest.approx([bottom.density_kg_m3 * cp * area])
+    assert pieces.k_N_m[horizontal] == pytest.approx([0.5 * G / H * area])  # alpha_T = 0.5
+    assert pieces.c_Ns_m[horizontal] == pytest.approx([bottom.density_kg_m3 * cs * area])
+
+
+def test_sides_and_bottom_are_covered_and_the_surface_is_free(soil, pieces):
+    nz, nx = soil.shape
+    touched = np.unique(pieces.G.tocoo().col)
+    nodes = np.unique(touched // 2)
+    expected = np.unique(np.concatenate([soil.node_id(np.arange(nz + 1), 0),
+                                         soil.node_id(np.arange(nz + 1), nx),
+                                         soil.node_id(nz, np.arange(nx + 1))]))
+    assert np.array_equal(nodes, expected)
+    assert pieces.n == 2 * (2 * (nz + 1) + nx + 1)  # normal and tangential at every node
+    assert not np.any(pieces.compression_only)
+    depth = soil.z_nodes_m[-1]
+    left = soil.first_dof + 2 * soil.node_id(np.arange(nz), 0)  # u_x, normal; corner left out
+    rows = pieces.G.tocsc()[:, left]
+    k_normal = pieces.k_N_m[rows.nonzero()[0]].sum()
+    G = np.array([soil.materials[soil.material[j, 0]].shear_modulus_Pa for j in range(nz)])
+    weights = tributary_lengths(soil.z_nodes_m)[:-1] * soil.thickness_m
+    assert k_normal == pytest.approx(np.sum(G * weights) / depth)
