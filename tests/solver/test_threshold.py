@@ -1,6 +1,7 @@
 """Threshold search on synthetic responses; grids, units and their combination."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -182,3 +183,41 @@ def test_partial_results_mark_pending_rows():
     assert not out["complete"] and out["units_done"] == 1
     assert out["rows"][0]["complete"] and out["rows"][0]["threshold_mm"] is not None
     assert not out["rows"][1]["complete"] and out["rows"][1]["threshold_mm"] is None
+
+
+# ------------------------------------------------------------------ the real simulator, end to end
+
+SMALL_LINE = {  # one 24 m span, 10 m transition, coarse mesh, 40 m run: ~2 s a run
+    "speed_kmh": 300, "line": {"bridge": {"spans": 1, "span_length_m": 24.0},
+                               "transition": {"length_m": 10.0}, "subgrade_length_m": 20.0},
+    "run": {"distance_m": 40.0},
+    "solver": {"dt_s": 5e-4, "soil_element_size_m": 1.0, "girder_element_length_m": 2.0},
+}
+
+
+def test_real_small_model_search_end_to_end():
+    from solver.simulate import simulate
+
+    spec = ThresholdSearchSpec(base=scenario_from_dict(SMALL_LINE), speeds_kmh=[300.0],
+                               transition_lengths_m=[10.0],
+                               settlements=[SettlementSpec(kind="bending")],
+                               tolerance_mm=5.0, max_amplitude_mm=40.0)
+    (unit,) = plan_units(spec)
+    unit["search"]["coarse_step_mm"] = 20.0  # coarse settings: 20, 40, then 2 bisections
+    result = combine(spec, [run_unit(unit)])
+    row = result["rows"][0]
+    assert result["complete"] and row["n_evaluations"] == len(row["evaluated"]) == 2 + 2
+    # a 4 permil kink over 10 m at 300 km/h unloads a wheel completely
+    forty = next(p for p in row["evaluated"] if p["amplitude_mm"] == 40.0)
+    assert not forty["safe"] and forty["indices"]["wheel_load_reduction_rate_max"] > 0.6
+    lo, hi = row["bracket_mm"]
+    assert row["threshold_mm"] == lo and hi - lo <= 5.0
+    for p in row["evaluated"]:  # every point is the simulator's own verdict at that amplitude
+        assert p["safe"] == (p["indices"]["wheel_load_reduction_rate_max"] <= 0.6
+                             and p["indices"]["carbody_acc_max_ms2"] <= 1.3)
+    first_unsafe = min(p["amplitude_mm"] for p in row["evaluated"] if not p["safe"])
+    assert hi == first_unsafe
+    # re-running the simulator at the bracket's unsafe end gives the same verdict
+    again = replace(scenario_from_dict(unit["scenario"]),
+                    settlement=SettlementSpec(kind="bending", amplitude_mm=hi))
+    assert simulate(again)["summary"]["safe"] is False
