@@ -168,8 +168,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
     print(f"RideSafe on http://{args.host}:{args.port} (docs at /docs) - {where}",
           file=sys.stderr)
     # its own session: only this process signals it, once, when the API stops
-    worker = None if args.no_worker else subprocess.Popen(worker_command(args.workers),
-                                                          start_new_session=True)
+    worker = None if args.no_worker else subprocess.Popen(
+        worker_command(args.workers), start_new_session=True, stdout=sys.stderr)
     # uvicorn re-raises SIGTERM after its graceful shutdown; exit through `finally` instead
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
     try:
@@ -242,9 +242,14 @@ def cmd_example(args: argparse.Namespace) -> int:
     return OK
 
 
-# The reference case of the seed (CRH380A at 350 km/h, 5 x 32 m bridge, 20 m transition)
-# with the abutment pier settled by 10 mm; time histories left out of the answer.
+# The seed's reference line and train (CRH380A at 350 km/h, 5 x 32 m spans, 20 m transition)
+# with the abutment pier settled by 10 mm, over 120 m; coarser than the solver defaults
+# (dt 0.2 ms, 1 m soil and 2 m girder elements; assumption: enough for a first look) so it
+# answers in about ten seconds. Time histories are left out of the answer.
 DEMO_SCENARIO = {"speed_kmh": 350, "settlement": {"kind": "pier", "pier": 6, "amplitude_mm": 10},
+                 "run": {"distance_m": 120},
+                 "solver": {"dt_s": 2e-4, "soil_element_size_m": 1.0,
+                            "girder_element_length_m": 2.0},
                  "outputs": {"time_histories": False}}
 
 
@@ -274,8 +279,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
         sock.bind(("127.0.0.1", args.port or 0))
         port = sock.getsockname()[1]
     base_url = f"http://127.0.0.1:{port}"
-    server = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port)],
-                              start_new_session=True)
+    log_path = Path(get_settings().data_dir) / "demo-serve.log"
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    with open(log_path, "ab") as log:
+        server = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port)],
+                                  start_new_session=True, stdout=log, stderr=log)
+    print(f"starting the service (log: {log_path}) ...", file=sys.stderr)
     try:
         wait_ready(base_url, 90)
         print(f"service ready at {base_url}; submitting the scenario ...", file=sys.stderr)

@@ -98,6 +98,11 @@ class Processes:
         wait_for(healthy, 30, "the API to answer /healthz")
         return base
 
+    wait_for = staticmethod(wait_for)
+
+    def wait_until_ready(self, url: str, timeout_s: float = 60) -> None:
+        wait_for(lambda: ready(url), timeout_s, "a worker to report alive")
+
     @staticmethod
     def stop(proc: subprocess.Popen[bytes], timeout_s: float = 10) -> None:
         if proc.poll() is None:

@@ -1,0 +1,50 @@
+"""A worker process that dies mid-run: the job is delivered again and still succeeds."""
+
+from __future__ import annotations
+
+import os
+import signal
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.integration
+
+RUN = {"speed_kmh": 300,
+       "line": {"bridge": {"spans": 2}, "subgrade_length_m": 30},
+       "settlement": {"kind": "pier", "pier": 3, "amplitude_mm": 5},
+       "run": {"distance_m": 100},
+       "solver": {"dt_s": 5e-4, "soil_element_size_m": 2.0, "girder_element_length_m": 4.0},
+       "outputs": {"time_histories": False}}
+
+
+def pool_children(pid: int) -> list[int]:
+    children = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+    return [int(c) for c in children]
+
+
+def test_a_killed_pool_process_makes_the_job_run_again(make_processes):
+    import httpx
+
+    procs = make_processes("redis")
+    worker = procs.worker(pool="prefork")
+    url = procs.api()
+    procs.wait_until_ready(url)
+    location = httpx.post(f"{url}/v1/simulations", json=RUN, timeout=30).headers["Location"]
+
+    def progressed():
+        status = httpx.get(url + location, timeout=10).json()
+        return status["status"] == "running" and status["progress"] >= 0.2
+
+    procs.wait_for(progressed, 60, "the run to be under way")
+    (child,) = pool_children(worker.pid)
+    os.kill(child, signal.SIGKILL)
+
+    def ended():
+        status = httpx.get(url + location, timeout=10).json()
+        return status if status["status"] in ("succeeded", "failed", "cancelled") else None
+
+    final = procs.wait_for(ended, 120, "the job to end after its redelivery")
+    assert final["status"] == "succeeded", final
+    assert "WorkerLostError" in procs.log()
+    assert httpx.get(f"{url}{location}/result", timeout=10).json()["summary"]["governing"]
