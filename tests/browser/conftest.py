@@ -9,6 +9,7 @@ package the browser tests skip, saying which is missing. Screenshots go to
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -52,6 +53,28 @@ class Dashboard:
         self.page.wait_for_selector("#service-state.ok", timeout=30_000)
         self.page.wait_for_function(
             "document.querySelectorAll('#example-select option').length > 1", timeout=30_000)
+
+    def plot_points(self, plot_id: str) -> list[int]:
+        """Number of points in each trace of a Plotly plot (empty when it is not drawn)."""
+        return self.page.evaluate(
+            """id => { const el = document.getElementById(id);
+                       if (!el || !el.data) return [];
+                       return el.data.map(t => (t.y || t.z || []).length); }""", plot_id)
+
+    def follow_progress(self, timeout_s: float = 240) -> tuple[str, list[int]]:
+        """Sample the newest job's progress bar until the job ends: (status, values in %)."""
+        job = self.page.locator("#job-list li.job").first
+        job.wait_for(timeout=10_000)
+        samples: list[int] = []
+        status = None
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            status = job.get_attribute("data-status")
+            samples.append(int(job.locator(".bar").get_attribute("aria-valuenow")))
+            if status in ("succeeded", "failed", "cancelled"):
+                return status, samples
+            self.page.wait_for_timeout(40)
+        pytest.fail(f"job still {status} after {timeout_s} s; progress {samples[-5:]}")
 
     def shot(self, name: str) -> Path:
         SHOTS.mkdir(parents=True, exist_ok=True)

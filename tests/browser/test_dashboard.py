@@ -8,8 +8,6 @@ under artifacts/screenshots/ for a reviewer.
 
 from __future__ import annotations
 
-import time
-
 import pytest
 
 pytestmark = [
@@ -23,29 +21,6 @@ EXAMPLE = "seed_fig13_pier6_20mm_350kmh"  # pier 6 settles 20 mm; asks for S-tra
 RUN_DISTANCE_M = "12"  # assumption: a short run past pier 6 keeps the test quick
 
 
-def plot_points(page, plot_id: str) -> list[int]:
-    """Number of points in each trace of a Plotly plot (empty when it is not drawn)."""
-    return page.evaluate(
-        """id => { const el = document.getElementById(id);
-                   if (!el || !el.data) return [];
-                   return el.data.map(t => (t.y || t.z || []).length); }""", plot_id)
-
-
-def follow_progress(page, timeout_s: float = 240) -> tuple[str, list[int]]:
-    """Sample the newest job's progress bar until the job ends: (status, values in %)."""
-    job = page.locator("#job-list li.job").first
-    job.wait_for(timeout=10_000)
-    samples: list[int] = []
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        status = job.get_attribute("data-status")
-        samples.append(int(job.locator(".bar").get_attribute("aria-valuenow")))
-        if status in ("succeeded", "failed", "cancelled"):
-            return status, samples
-        page.wait_for_timeout(40)
-    pytest.fail(f"job still {status} after {timeout_s} s; progress {samples[-5:]}")
-
-
 def test_example_runs_with_live_progress_and_plots(dashboard):
     page = dashboard.page
     dashboard.open("?poll_ms=100")
@@ -57,7 +32,7 @@ def test_example_runs_with_live_progress_and_plots(dashboard):
     page.fill("[data-field='run.distance_m']", RUN_DISTANCE_M)
     page.click("#submit")
 
-    status, samples = follow_progress(page)
+    status, samples = dashboard.follow_progress()
     error = page.locator("#job-list li.job .error").all_inner_texts()
     assert status == "succeeded", f"job {status}: {error}"
     assert samples == sorted(samples), f"progress went backwards: {samples}"
@@ -67,13 +42,13 @@ def test_example_runs_with_live_progress_and_plots(dashboard):
     page.wait_for_selector("#verdict", timeout=30_000)
     assert page.locator("#index-table tbody tr").count() >= 2
     assert page.locator("#per-wheel-table tbody tr").count() == 4
-    forces = plot_points(page, "plot-wheel_rail_force_kN")
+    forces = dashboard.plot_points("plot-wheel_rail_force_kN")
     assert len(forces) >= 4 and min(forces[:4]) > 10, forces  # four wheels, each a series
-    assert min(plot_points(page, "plot-carbody_acc_ms2")) > 10
+    assert min(dashboard.plot_points("plot-carbody_acc_ms2")) > 10
     hover = page.evaluate(
         "document.getElementById('plot-wheel_rail_force_kN').data[0].hovertemplate")
     assert "kN" in hover and " m" in hover  # hover labels carry units
-    spectrogram = plot_points(page, "plot-s-transform")
+    spectrogram = dashboard.plot_points("plot-s-transform")
     assert spectrogram and spectrogram[0] > 1, "S-transform asked for but not drawn"
     dashboard.shot("02-simulation-result")
 
@@ -90,8 +65,8 @@ def test_example_runs_with_live_progress_and_plots(dashboard):
     page.select_option("#example-select", "seed_mapping_pier3_5mm")
     page.click("#submit")
     page.wait_for_selector("#plot-mapping-deformation", timeout=90_000)
-    assert min(plot_points(page, "plot-mapping-deformation")[:4]) > 10
-    assert plot_points(page, "plot-mapping-fastener_force_N")[0] > 10
+    assert min(dashboard.plot_points("plot-mapping-deformation")[:4]) > 10
+    assert dashboard.plot_points("plot-mapping-fastener_force_N")[0] > 10
     dashboard.shot("03-mapping-result")
 
     assert dashboard.errors == []

@@ -50,7 +50,12 @@ async function loadCatalogue() {
   const presetSel = $("#f-vehicle-preset");
   presetSel.replaceChildren(new Option("default", ""));
   try {
-    for (const name of presetNames(await api.presets())) presetSel.append(new Option(name, name));
+    const presets = await api.presets();
+    for (const name of presetNames(presets)) {
+      const opt = new Option(name, name);
+      if (presets[name] && presets[name].source) opt.title = presets[name].source;
+      presetSel.append(opt);
+    }
   } catch (err) {
     showFormError(`vehicle presets: ${err.message}`);
   }
@@ -111,7 +116,7 @@ function label(mode, body) {
   if (mode === "threshold") return `${title}: ${(body.speeds_kmh || ["default speeds"]).join("/")} km/h`;
   const st = s.settlement || {};
   const settle = st.kind && st.kind !== "none" ? `, ${st.kind}${st.pier ? " " + st.pier : ""} ${st.amplitude_mm ?? ""} mm` : "";
-  return `${title}: ${s.speed_kmh ?? "default"} km/h${settle}`;
+  return mode === "mapping" ? `${title}${settle}` : `${title}: ${s.speed_kmh ?? "default"} km/h${settle}`;
 }
 
 async function submit(event) {

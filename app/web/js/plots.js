@@ -32,7 +32,7 @@ export function labelOf(name) {
 export const axisTitle = (label, unit) => (unit ? `${label} (${unit})` : label);
 
 function layout(xTitle, yTitle, extra = {}) {
-  return {
+  const base = {
     margin: { l: 62, r: 16, t: 34, b: 46 },
     xaxis: { title: { text: xTitle }, zeroline: false, automargin: true },
     yaxis: { title: { text: yTitle }, zeroline: false, automargin: true },
@@ -41,8 +41,9 @@ function layout(xTitle, yTitle, extra = {}) {
     font: { family: "system-ui, DejaVu Sans, sans-serif", size: 12 },
     paper_bgcolor: "#fff",
     plot_bgcolor: "#fff",
-    ...extra,
   };
+  const { xaxis = {}, yaxis = {}, ...rest } = extra; // axis overrides merge into the defaults
+  return { ...base, ...rest, xaxis: { ...base.xaxis, ...xaxis }, yaxis: { ...base.yaxis, ...yaxis } };
 }
 
 // Plotly's "responsive" follows the window only; follow each plot's own box too.
@@ -54,6 +55,14 @@ const resizer = new ResizeObserver((entries) => {
     }
   }
 });
+
+/**
+ * Draw once the current rendering pass has put every plot box in place, so each plot
+ * measures its final box (a grid cell shrinks as its neighbours arrive).
+ */
+function draw(el, traces, lay) {
+  return Promise.resolve().then(() => window.Plotly.newPlot(el, traces, lay, CONFIG));
+}
 
 /** Free the plots under root before it is emptied. */
 export function purgePlots(root) {
@@ -101,7 +110,7 @@ export function linePlot(el, series, ax, extraLayout = {}) {
       s.hover ||
       `<b>${s.name}</b><br>${xl}: %{x:.4~g} ${xu}<br>${yl}: %{y:.4~g} ${yu}<extra></extra>`,
   }));
-  return window.Plotly.newPlot(el, traces, layout(axisTitle(xl, xu), axisTitle(yl, yu), extraLayout), CONFIG);
+  return draw(el, traces, layout(axisTitle(xl, xu), axisTitle(yl, yu), extraLayout));
 }
 
 /**
@@ -120,8 +129,12 @@ export function heatmap(el, x, y, z, ax) {
     z: zz,
     colorscale: ax.colorscale || "Viridis",
     reversescale: Boolean(ax.reverse),
+    zmid: ax.zmid,
     colorbar: { title: { text: axisTitle(zl, zu), side: "right" }, thickness: 14 },
     hovertemplate: `${xl}: %{x:.4~g} ${xu}<br>${yl}: %{y:.4~g} ${yu}<br>${zl}: %{z:.4~g} ${zu}<extra></extra>`,
   };
-  return window.Plotly.newPlot(el, [trace], layout(axisTitle(xl, xu), axisTitle(yl, yu)), CONFIG);
+  const lay = layout(axisTitle(xl, xu), axisTitle(yl, yu));
+  if (ax.yRange) lay.yaxis.range = ax.yRange;
+  Object.assign(lay, ax.extra || {});
+  return draw(el, [trace], lay);
 }

@@ -40,11 +40,17 @@ function table(headers, rows, id) {
   return el("div", { class: "table-wrap" }, t);
 }
 
-/** The summary value an index key refers to ("wheel_load_reduction_rate" -> "..._max"). */
-function indexValue(summary, key) {
-  if (key in summary && typeof summary[key] !== "object") return [key, summary[key]];
-  const match = Object.keys(summary).find((k) => k.startsWith(key) && isNum(summary[k]));
-  return match ? [match, summary[match]] : [key, undefined];
+/**
+ * The summary value a limit key refers to: the key itself, else the summary key with the
+ * same stem and unit, a maximum first ("carbody_acc_ms2" -> "carbody_acc_max_ms2").
+ */
+export function indexValue(summary, key) {
+  if (isNum(summary[key])) return [key, summary[key]];
+  const unit = unitOf(key);
+  const stem = unit ? key.slice(0, key.lastIndexOf("_")) : key;
+  const found = Object.keys(summary).filter((k) => k.startsWith(stem) && unitOf(k) === unit && isNum(summary[k]));
+  found.sort((a, b) => Number(b.includes("_max")) - Number(a.includes("_max")));
+  return found.length ? [found[0], summary[found[0]]] : [key, undefined];
 }
 
 function limitText(limit) {
@@ -59,7 +65,8 @@ function limitText(limit) {
 
 function verdict(summary) {
   const safe = summary.safe !== false;
-  const gov = summary.governing ? `governing index: ${labelOf(summary.governing)}` : "";
+  const gov = [summary.governing ? `governing index: ${labelOf(summary.governing)}` : "",
+    summary.standard ? `limits of ${summary.standard}` : ""].filter(Boolean).join(" · ");
   return el("div", { class: `verdict ${safe ? "safe" : "unsafe"}`, id: "verdict" },
     el("span", { class: "badge" }, safe ? "SAFE" : "NOT SAFE"),
     el("span", {}, gov));
@@ -78,16 +85,27 @@ function indexTable(summary) {
       labelOf(k) + (k === summary.governing ? " (governing)" : ""),
       `${fmt(value)}${unit ? " " + unit : ""}`,
       `${limitText(limits[k])}${unit ? " " + unit : ""}`,
-      { text: fmt(margin), cls: ok === undefined ? "" : ok ? "ok" : "bad" },
+      { text: `${fmt(margin)}${unit && isNum(margin) ? " " + unit : ""}`, cls: ok === undefined ? "" : ok ? "ok" : "bad" },
     ];
   });
   return table(["index", "value", "limit", "margin"], rows, "index-table");
 }
 
+/** Scalars of obj, with one level of nested objects flattened ("separated by layer: ca mortar"). */
+function scalars(obj, skip) {
+  const out = [];
+  for (const [k, v] of Object.entries(obj)) {
+    if (skip.includes(k)) continue;
+    if (v && typeof v === "object" && !Array.isArray(v)) {
+      for (const [k2, v2] of Object.entries(v)) if (typeof v2 !== "object" || v2 === null) out.push([`${labelOf(k)}: ${k2}`, v2]);
+    } else if (!Array.isArray(v)) out.push([k, v]);
+  }
+  return out;
+}
+
 function cards(obj, skip = []) {
   const box = el("div", { class: "cards" });
-  for (const [k, v] of Object.entries(obj)) {
-    if (skip.includes(k) || (typeof v === "object" && v !== null)) continue;
+  for (const [k, v] of scalars(obj, skip)) {
     const unit = unitOf(k);
     box.append(el("div", { class: "card" }, el("div", { class: "k" }, labelOf(k) + (unit ? ` (${unit})` : "")),
       el("div", { class: "v" }, fmt(v))));
@@ -95,10 +113,45 @@ function cards(obj, skip = []) {
   return box;
 }
 
+/** The standard's evaluation notes and what was not computed, as a short list. */
+function notes(summary) {
+  const items = [...(summary.notes || [])];
+  for (const [k, v] of Object.entries(summary.not_computed || {})) {
+    if (!items.includes(v)) items.push(`${labelOf(k)} not computed: ${v}`);
+  }
+  const list = el("ul", { class: "notes" }, ...items.map((t) => el("li", {}, t)));
+  return items.length ? list : el("span");
+}
+
 function perWheelTable(perWheel) {
   const keys = Object.keys(perWheel[0] || {});
   const head = keys.map((k) => (unitOf(k) ? `${labelOf(k)} (${unitOf(k)})` : labelOf(k)));
   return table(head, perWheel.map((w) => keys.map((k) => fmt(w[k]))), "per-wheel-table");
+}
+
+// ---- the line's landmarks on position axes ---------------------------------------
+
+/**
+ * Plotly shapes and labels at the piers (x = (k-1)·L_span, docs/model.md), the abutment
+ * (pier N+1) and the end of the transition zone, from the scenario echo of a result.
+ */
+export function lineMarks(scenario, within = [-Infinity, Infinity]) {
+  const line = scenario && scenario.line;
+  const spans = line?.bridge?.spans;
+  const span = line?.bridge?.span_length_m;
+  if (!isNum(spans) || !isNum(span)) return {};
+  const xA = spans * span;
+  let marks = Array.from({ length: spans + 1 }, (_, k) => [k * span, k === spans ? "abutment" : `P${k + 1}`]);
+  if (isNum(line.transition?.length_m) && line.transition.length_m > 0) {
+    marks.push([xA + line.transition.length_m, "transition end"]);
+  }
+  const [lo, hi] = within;
+  marks = marks.filter(([x]) => x >= lo && x <= hi);
+  const shapes = marks.map(([x]) => ({ type: "line", xref: "x", yref: "paper", x0: x, x1: x, y0: 0, y1: 1,
+    line: { color: "#9aa7b2", width: 1, dash: "dot" }, layer: "below" }));
+  const annotations = marks.map(([x, text]) => ({ x, y: 1, xref: "x", yref: "paper", text, showarrow: false,
+    yanchor: "bottom", font: { size: 9, color: "#6b7884" } }));
+  return { shapes, annotations };
 }
 
 // ---- time histories ----------------------------------------------------------------
@@ -108,12 +161,17 @@ const NAMED_SERIES = {
   carbody_acc_ms2: ["Car-body vertical acceleration", "acceleration", null],
   rail_displacement_under_wheel_mm: ["Rail displacement under each wheel (down +)", "displacement", "wheel"],
   girder_midspan_mm: ["Girder mid-span displacement (down +)", "displacement", "span"],
+  carbody_acc_points_ms2: ["Car-body vertical acceleration at points along the body", "acceleration", "point"],
 };
 
-function timeHistoryPlots(parent, th, summary, axis) {
+const extent = (xs) => xs.reduce(([lo, hi], v) => (isNum(v) ? [Math.min(lo, v), Math.max(hi, v)] : [lo, hi]),
+  [Infinity, -Infinity]);
+
+function timeHistoryPlots(parent, th, summary, axis, scenario) {
   const [xKey, xLabel] = axis === "t" ? ["t_s", "time"] : ["x_front_m", "front wheel position"];
   const x = th[xKey] || th.t_s;
   const n = x.length;
+  const marks = lineMarks(scenario, extent(x));
   const names = Object.keys(th).filter((k) => !["t_s", "x_front_m"].includes(k));
   names.sort((a, b) => (a in NAMED_SERIES ? 0 : 1) - (b in NAMED_SERIES ? 0 : 1));
   for (const key of names) {
@@ -126,14 +184,15 @@ function timeHistoryPlots(parent, th, summary, axis) {
       series.push({ x: [x[0], x[n - 1]], y: [summary.static_wheel_load_kN, summary.static_wheel_load_kN],
         name: "static wheel load", dash: "dash", color: "#888" });
     }
-    const down = unitOf(key) === "mm" ? { yaxis: { title: { text: `${yLabel} (mm, down +)` }, autorange: "reversed" } } : {};
-    linePlot(plotBox(parent, `plot-${key}`, title), series, { x: [xLabel, unitOf(xKey)], y: [yLabel, unitOf(key)] }, down);
+    const extra = axis === "t" ? {} : { ...marks };
+    if (unitOf(key) === "mm") extra.yaxis = { title: { text: `${yLabel} (mm, down +)` }, autorange: "reversed" };
+    linePlot(plotBox(parent, `plot-${key}`, title), series, { x: [xLabel, unitOf(xKey)], y: [yLabel, unitOf(key)] }, extra);
   }
 }
 
 // ---- along the line (mapping / settlement profile) ------------------------------------
 
-function profilePlots(parent, prof, prefix) {
+function profilePlots(parent, prof, prefix, marks) {
   const x = prof.x_m;
   if (!Array.isArray(x)) return;
   const defo = Object.keys(prof).filter((k) => k.endsWith("_mm") && Array.isArray(prof[k]));
@@ -146,12 +205,12 @@ function profilePlots(parent, prof, prefix) {
     }
     linePlot(plotBox(parent, `${prefix}-deformation`, "Settlement-induced deformation along the line (down +)", true),
       series, { x: ["position", "m"], y: ["displacement", "mm"] },
-      { yaxis: { title: { text: "displacement (mm, down +)" }, autorange: "reversed" } });
+      { ...marks, yaxis: { title: { text: "displacement (mm, down +)" }, autorange: "reversed" } });
   }
   const forces = Object.keys(prof).filter((k) => /_N$|_kN$/.test(k) && Array.isArray(prof[k]));
   for (const k of forces) {
     linePlot(plotBox(parent, `${prefix}-${k}`, `${labelOf(k)} along the line (compression +)`, true),
-      [{ x, y: prof[k], name: labelOf(k), mode: "lines" }], { x: ["position", "m"], y: ["force", unitOf(k)] });
+      [{ x, y: prof[k], name: labelOf(k), mode: "lines" }], { x: ["position", "m"], y: ["force", unitOf(k)] }, marks);
   }
 }
 
@@ -166,21 +225,46 @@ function gridBlock(block) {
   return { zKey, axes };
 }
 
-function spaceTimePlot(parent, block) {
+function spaceTimePlot(parent, block, scenario) {
   const g = gridBlock(block);
   const xKey = g && g.axes.find((k) => unitOf(k) === "m");
   const tKey = g && g.axes.find((k) => unitOf(k) === "s");
   if (!xKey || !tKey) return;
   heatmap(plotBox(parent, "plot-rail-space-time", "Rail displacement in space and time (down +)", true),
     block[xKey], block[tKey], block[g.zKey],
-    { x: ["position", "m"], y: ["time", "s"], z: ["rail displacement", unitOf(g.zKey) || "mm"], colorscale: "RdBu", reverse: true });
+    { x: ["position", "m"], y: ["time", "s"], z: ["rail displacement", unitOf(g.zKey) || "mm"], colorscale: "RdBu",
+      zmid: 0, extra: lineMarks(scenario, extent(block[xKey])) });
 }
 
 function spectrogramPlot(parent, block) {
   const g = gridBlock(block);
   if (!g || !block.t_s || !block.f_hz) return;
-  heatmap(plotBox(parent, "plot-s-transform", "S-transform of the car-body acceleration", true),
-    block.t_s, block.f_hz, block[g.zKey], { x: ["time", "s"], y: ["frequency", "Hz"], z: [labelOf(g.zKey), unitOf(g.zKey)] });
+  const fCut = energyBand(block.f_hz, block[g.zKey]);
+  const title = "S-transform of the car-body acceleration" +
+    (fCut ? ` (shown to ${fmt(fCut, 3)} Hz, 99 % of the energy; double-click for all)` : "");
+  heatmap(plotBox(parent, "plot-s-transform", title, true), block.t_s, block.f_hz, block[g.zKey],
+    { x: ["time", "s"], y: ["frequency", "Hz"], z: [labelOf(g.zKey), unitOf(g.zKey)],
+      yRange: fCut ? [block.f_hz[0], fCut] : undefined });
+}
+
+/**
+ * The frequency below which 99 % of the spectrogram's energy lies, when that is under half
+ * the band shown (else null: show all). z: (n_f, n_t) or (n_t, n_f).
+ */
+export function energyBand(f, z) {
+  const rows = z.length === f.length ? z : z[0].map((_, j) => z.map((r) => r[j]));
+  const e = rows.map((r) => r.reduce((acc, v) => acc + (isNum(v) ? v * v : 0), 0));
+  const total = e.reduce((a, b) => a + b, 0);
+  if (!(total > 0)) return null;
+  let acc = 0;
+  for (let i = 0; i < f.length; i += 1) {
+    acc += e[i];
+    if (acc >= 0.99 * total) {
+      const j = Math.min(f.length - 1, Math.max(i + 1, 7)); // keep at least 8 rows in view
+      return f[j] < f[0] + 0.5 * (f.at(-1) - f[0]) ? f[j] : null;
+    }
+  }
+  return null;
 }
 
 function findSpaceTime(result) {
@@ -192,18 +276,22 @@ function findSpaceTime(result) {
 
 export function renderSimulation(root, result, axis) {
   const summary = result.summary || {};
-  root.append(verdict(summary), indexTable(summary), cards(summary, ["safe", "governing"]));
+  root.append(verdict(summary), indexTable(summary), cards(summary, ["safe", "governing", "limits", "margins", "standard", "notes", "not_computed"]),
+    notes(summary));
   if (Array.isArray(result.per_wheel) && result.per_wheel.length) {
     root.append(el("h3", {}, "Per wheel"), perWheelTable(result.per_wheel));
   }
   const plots = el("div", { class: "plots" });
   root.append(plots);
   if (result.time_histories && Array.isArray(result.time_histories.t_s)) {
-    timeHistoryPlots(plots, result.time_histories, summary, axis);
+    timeHistoryPlots(plots, result.time_histories, summary, axis, result.scenario);
   }
-  if (result.settlement_profile) profilePlots(plots, result.settlement_profile, "plot-profile");
+  if (result.settlement_profile) {
+    const prof = result.settlement_profile;
+    profilePlots(plots, prof, "plot-profile", lineMarks(result.scenario, extent(prof.x_m || [])));
+  }
   const st = findSpaceTime(result);
-  if (st) spaceTimePlot(plots, st);
+  if (st) spaceTimePlot(plots, st, result.scenario);
   if (result.s_transform) spectrogramPlot(plots, result.s_transform);
   if (result.meta) root.append(el("h3", {}, "Run"), cards(result.meta));
 }
@@ -212,7 +300,8 @@ export function renderMapping(root, result) {
   root.append(cards(result.summary || {}));
   const plots = el("div", { class: "plots" });
   root.append(plots);
-  profilePlots(plots, result.settlement_profile || {}, "plot-mapping");
+  const prof = result.settlement_profile || {};
+  profilePlots(plots, prof, "plot-mapping", lineMarks(result.scenario, extent(prof.x_m || [])));
 }
 
 export function groupName(row) {
@@ -248,8 +337,15 @@ export function renderThreshold(root, result, partial = false) {
         hover: `<b>${name}</b><br>settlement: %{y:.3~g} mm<br>%{text}<extra></extra>` });
     }
   });
+  const above = rows.filter((r) => r.threshold_mm == null && isNum(result.max_amplitude_mm));
+  if (above.length) {
+    series.push({ x: above.map((r) => r.speed_kmh), y: above.map(() => result.max_amplitude_mm), mode: "markers",
+      name: `threshold above ${result.max_amplitude_mm} mm (searched up to)`, symbol: "triangle-up", color: "#555", size: 11,
+      text: above.map(groupName),
+      hover: `<b>%{text}</b><br>speed: %{x} km/h<br>threshold above %{y} mm<extra></extra>` });
+  }
   linePlot(plotBox(plots, "plot-threshold", "Settlement threshold against speed (○ safe, × not safe: evaluated runs)", true),
-    series, { x: ["speed", "km/h"], y: ["settlement threshold", "mm"] });
+    series, { x: ["speed", "km/h"], y: ["settlement threshold", "mm"] }, { yaxis: { rangemode: "tozero" } });
   const extra = rows.some((r) => r.threshold_mean_mm != null);
   const head = ["settlement", "transition (m)", "speed (km/h)", "threshold (mm)", "governing", "runs"];
   if (extra) head.push("mean (mm)", "p05 (mm)");
