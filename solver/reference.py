@@ -46,7 +46,8 @@ def _coupled_matrix(K_eff: sp.csr_array, path: ContactPath, step: int,
 
 def _factor_solve(A: sp.csc_matrix, b: NDArray[np.float64]) -> NDArray[np.float64]:
     try:
-        return spla.splu(A).solve(b)
+        return spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                         options={"SymmetricMode": True}).solve(b)
     except RuntimeError as err:
         raise SingularSystemError(f"coupled matrix not factorisable: {err}") from err
 

@@ -135,6 +135,14 @@ class DynamicResult:
     history: History
 
 
+def wheel_path(model: CoupledModel, profile: Profile, geometry: RunGeometry) -> ContactPath:
+    """Contact forms of every wheel at every time level of the run."""
+    train = model.train
+    x = geometry.wheel_x_m(train.wheel_offset_m)
+    return contact_path(model.structure.rail, x, model.wheel_dofs, profile(x),
+                        hertz_constant(train.params.wheel_radius_m))
+
+
 def static_start(model: CoupledModel, path: ContactPath) -> NDArray[np.float64]:
     """Static equilibrium of train + structure at the start position, (n,) m.
 
@@ -173,9 +181,7 @@ def run_dynamics(model: CoupledModel, profile: Profile, geometry: RunGeometry, *
         raise ResourceLimitError(f"{geometry.n_steps} steps exceed the limit of {max_steps}",
                                  field="solver.max_steps")
     s, train = model.structure, model.train
-    x = geometry.wheel_x_m(train.wheel_offset_m)
-    path = contact_path(s.rail, x, model.wheel_dofs, profile(x),
-                        hertz_constant(train.params.wheel_radius_m))
+    path = wheel_path(model, profile, geometry)
     rail_w = s.rail.dofs[:, 0]
     probes = np.concatenate([model.n_structure + train.carbody_dofs.ravel(), s.girder_midspan_dofs])
     recording = Recording(probes.astype(np.int64), rail_w if field_every else rail_w[:0],
@@ -275,18 +281,35 @@ def _settlement_profile(mapping: MappingResult) -> dict[str, Any]:
     return {key: profile[key] for key in ("x_m", "rail_mm", "fastener_force_N")}
 
 
-def simulate(scenario: Scenario, progress: Callable[[float], None] | None = None) -> dict:
-    """One coupled run of a scenario: the SPEC section 3.2 result as plain JSON."""
-    started = time.perf_counter()
+@dataclass(frozen=True, slots=True)
+class RunSetup:
+    """Everything a scenario's dynamic run needs, built once (reusable across integrators)."""
+
+    model: CoupledModel
+    profile: Profile
+    geometry: RunGeometry
+    mapping: MappingResult
+
+
+def prepare_run(scenario: Scenario) -> RunSetup:
+    """Vehicle, line model with the mapping's interlayer state, irregularity, run geometry."""
     train = build_train(resolve_vehicle(scenario.vehicle), scenario.train.cars)
     geometry, extension = plan_run(scenario, train)
     line_model = build_line_model(scenario.line, scenario.solver, extension_m=extension)
     mapping = solve_mapping(line_model, scenario.settlement)
     structure = line_model.structure(mapping.active)
-    model = couple(structure, train)
+    return RunSetup(couple(structure, train), _scenario_profile(scenario, structure, mapping),
+                    geometry, mapping)
+
+
+def simulate(scenario: Scenario, progress: Callable[[float], None] | None = None) -> dict:
+    """One coupled run of a scenario: the SPEC section 3.2 result as plain JSON."""
+    started = time.perf_counter()
+    setup = prepare_run(scenario)
+    model, geometry, mapping, structure = (setup.model, setup.geometry, setup.mapping,
+                                           setup.model.structure)
     out = scenario.outputs
-    result = run_dynamics(model, _scenario_profile(scenario, structure, mapping), geometry,
-                          newmark=scenario.solver.newmark,
+    result = run_dynamics(model, setup.profile, geometry, newmark=scenario.solver.newmark,
                           field_every=max(1, out.decimate) if out.rail_space_time else 0,
                           progress=progress, max_steps=scenario.solver.max_steps)
     verdict = assess(run_signals(result, geometry.speed_ms), overrides=scenario.limits)
