@@ -207,12 +207,22 @@ def _beam_meshes(geometry: LineGeometry, layout: TrackLayout, track: TrackParame
     plate = beam_mesh(plate_nodes, np.full(on_bridge.size, 0.5 * track.base_plate_E_Pa
                                            * track.base_plate_I_m4),
                       0.5 * track.base_plate_density_kg_m3 * area, slab.dofs.max() + 1)
-    girder_nodes = [subdivide(a, b, mesh.girder_element_length_m, even=True)
-                    for a, b in geometry.girder_x_m]
+    girder_nodes = [_girder_nodes(ends, bearings, mesh.girder_element_length_m)
+                    for ends, bearings in zip(geometry.girder_x_m, geometry.bearing_x_m,
+                                              strict=True)]
     n = len(girder_nodes)
     girder = beam_mesh(girder_nodes, np.full(n, 0.5 * track.girder_E_Pa * track.girder_I_m4),
                        np.full(n, 0.5 * track.girder_mass_kg_m), plate.dofs.max() + 1)
     return rail, slab, plate, girder
+
+
+def _girder_nodes(ends: NDArray[np.float64], bearings: NDArray[np.float64],
+                  element_length_m: float) -> NDArray[np.float64]:
+    """Girder nodes: the overhangs, and an even count between the bearings (mid-span node)."""
+    parts = [subdivide(ends[0], bearings[0], element_length_m) if bearings[0] > ends[0] else [],
+             subdivide(bearings[0], bearings[1], element_length_m, even=True),
+             subdivide(bearings[1], ends[1], element_length_m) if ends[1] > bearings[1] else []]
+    return np.unique(np.concatenate(parts))
 
 
 def extension_bed(soil: SoilMesh, K_soil: sp.csr_array, band_m: float) -> tuple[float, float]:
@@ -260,23 +270,27 @@ def _pieces(geometry: LineGeometry, layout: TrackLayout, meshes: LineMeshes,
                           window_m=np.array([[geometry.subgrade_end_x_m, np.inf]])),
     ]
     k_b = track.bearing_stiffness_N_m
-    for i, ends in enumerate(geometry.girder_x_m):
-        for x, pier in zip(ends, (i + 1, i + 2), strict=True):
+    for i, bearings in enumerate(geometry.bearing_x_m):
+        for x, pier in zip(bearings, (i + 1, i + 2), strict=True):
             groups.append(point_springs(girder, None, [x], k_b, beta_girder * k_b, "bearing",
                                         pier=pier))
     return assemble_pieces(groups + boundary, n_dof)
 
 
-def girder_on_bearings(span_m: float, track: TrackParameters, element_length_m: float
+def girder_on_bearings(length_m: float, track: TrackParameters, element_length_m: float
                        ) -> tuple[sp.csr_array, sp.csr_array]:
-    """(K, M) of one half girder (per rail) on its two bearing springs."""
-    g = beam_mesh([subdivide(0.0, span_m, element_length_m, even=True)],
-                  [0.5 * track.girder_E_Pa * track.girder_I_m4], [0.5 * track.girder_mass_kg_m], 0)
+    """(K, M) of one half girder (per rail), ``length_m`` long, on its two bearing springs."""
+    ends = np.array([0.0, length_m])
+    nodes = _girder_nodes(ends, ends + np.array([track.bearing_inset_m, -track.bearing_inset_m]),
+                          element_length_m)
+    g = beam_mesh([nodes], [0.5 * track.girder_E_Pa * track.girder_I_m4],
+                  [0.5 * track.girder_mass_kg_m], 0)
     n = 2 * g.x_m.size
     K, M = beam_matrices(g, n)
-    ends = sp.csr_array(sp.coo_array(([track.bearing_stiffness_N_m] * 2, ([0, n - 2], [0, n - 2])),
-                                     shape=(n, n)))
-    return sp.csr_array(K + ends), M
+    bearings = np.array([track.bearing_inset_m, length_m - track.bearing_inset_m])
+    at = 2 * np.argmin(np.abs(nodes[None, :] - bearings[:, None]), axis=1)
+    springs = sp.coo_array(([track.bearing_stiffness_N_m] * 2, (at, at)), shape=(n, n))
+    return sp.csr_array(K + springs), M
 
 
 def build_line_model(line: LineSpec, mesh: SolverSpec, *,

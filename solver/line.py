@@ -39,11 +39,12 @@ class LineGeometry:
     """Where the structures are, m.
 
     pier_x_m : (N+1,) pier positions, the last is the abutment.
-    girder_x_m : (N, 2) girder ends (bearing positions).
+    girder_x_m : (N, 2) girder ends; bearing_x_m : (N, 2) its bearings (inset from the ends).
     """
 
     pier_x_m: NDArray[np.float64]
     girder_x_m: NDArray[np.float64]
+    bearing_x_m: NDArray[np.float64]
     transition_length_m: float
     subgrade_end_x_m: float
     extension_m: tuple[float, float]
@@ -88,10 +89,14 @@ def line_geometry(line: LineSpec, track: TrackParameters,
     if track.girder_gap_m >= 0.5 * L:
         raise InvalidModelError("line.track.girder_gap_m: gap exceeds half a span",
                                 field="line.track.girder_gap_m")
+    if track.bearing_inset_m >= 0.25 * (L - track.girder_gap_m):
+        raise InvalidModelError("line.track.bearing_inset_m: exceeds a quarter of the girder",
+                                field="line.track.bearing_inset_m")
     piers = np.arange(n + 1, dtype=float) * L
     half_gap = 0.5 * track.girder_gap_m
     girders = np.stack([piers[:-1] + half_gap, piers[1:] - half_gap], axis=1)
-    return LineGeometry(piers, girders, float(line.transition.length_m),
+    bearings = girders + np.array([track.bearing_inset_m, -track.bearing_inset_m])
+    return LineGeometry(piers, girders, bearings, float(line.transition.length_m),
                         float(piers[-1] + line.subgrade_length_m),
                         (float(extension_m[0]), float(extension_m[1])), line.direction)
 

@@ -65,6 +65,7 @@ class TrackParameters:
     girder_mass_kg_m: float = 2.97e4  # REFERENCE §2 (confirmed x2)
     girder_damping_ratio: float = 0.05  # REFERENCE §2 (confirmed x2)
     girder_gap_m: float = 0.1  # assumption: 100 mm between girder ends over a pier
+    bearing_inset_m: float = 0.55  # assumption: 32.6 m girder on a 31.5 m span (common CN 32 m box)
     bearing_stiffness_N_m: float = 3.0e9  # seed App. III; one bearing per rail per girder end
     # --- subgrade slice, damping and boundary ---
     soil_thickness_m: float = 1.4  # assumption (docs/model.md): half the 2.8 m base plate

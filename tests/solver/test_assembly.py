@@ -63,7 +63,8 @@ def test_free_beam_has_exactly_two_rigid_body_modes():
 
 
 def test_simply_supported_girder_frequency_matches_closed_form():
-    track = dataclasses.replace(track_parameters({}), bearing_stiffness_N_m=1e16)
+    track = dataclasses.replace(track_parameters({}), bearing_stiffness_N_m=1e16,
+                                bearing_inset_m=0.0)
     L = 32.0
     f, _ = natural_frequencies_hz(*girder_on_bearings(L, track, 1.0), n_modes=2)
     EI, mu = 0.5 * track.girder_E_Pa * track.girder_I_m4, 0.5 * track.girder_mass_kg_m

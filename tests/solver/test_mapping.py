@@ -57,23 +57,25 @@ def test_seed_table_1_pier_3_settles_5_mm(pier3, capsys):
 
 
 def test_pier_3_fastener_force_peaks_at_the_girder_gaps(pier3):
+    """Peaks at the gaps over piers 2, 3, 4, the ends of the two tilted girders (seed Fig. 8d)."""
     f, x = pier3.fastener_force_N, pier3.rail_x_m
     ok = np.isfinite(f)
     f, x = f[ok], x[ok]
     x_peak = x[np.argmax(np.abs(f))]
-    assert abs(x_peak - 64.0) < 1.0  # the gap over pier 3
-    for pier_x in (32.0, 96.0):  # the gaps over piers 2 and 4 stand out of the spans around them
+    assert min(abs(x_peak - gap) for gap in (32.0, 64.0, 96.0)) < 1.0
+    for pier_x in (32.0, 64.0, 96.0):  # every gap stands out of the spans around it
         near = np.abs(x - pier_x) < 1.0
         spans = (np.abs(x - pier_x) > 4.0) & (np.abs(x - pier_x) < 12.0)
         assert np.abs(f[near]).max() > 20 * np.abs(f[spans]).max()
     assert np.abs(f[(x < 28.0) | (x > 100.0)]).max() < 0.01 * np.abs(f).max()
 
 
-def test_pier_3_girders_rotate_rigidly_and_the_rail_follows(pier3):
+def test_pier_3_girders_rotate_rigidly_and_the_rail_follows(model, pier3):
     x, g = pier3.rail_x_m, pier3.girder_m
-    on_girder_2 = (x > 33.0) & (x < 63.0)
-    linear = 5e-3 * (x[on_girder_2] - 32.05) / 31.9
-    assert np.max(np.abs(g[on_girder_2] - linear)) < 2e-5
+    (a, b), (c, d) = model.geometry.girder_x_m[1], model.geometry.bearing_x_m[1]
+    on_girder_2 = (x > a) & (x < b)
+    rigid = 5e-3 * (x[on_girder_2] - c) / (d - c)  # about its bearing on pier 2, overhangs too
+    assert np.max(np.abs(g[on_girder_2] - rigid)) < 2e-5
     assert np.all(np.isnan(g[x > 160.0]))
     assert np.max(np.abs(pier3.rail_m - np.nan_to_num(g, nan=0.0))[x < 150]) < 5e-5
 
