@@ -57,6 +57,7 @@ async function loadCatalogue() {
       presetSel.append(opt);
     }
   } catch (err) {
+    if (needsKey(err)) return;
     showFormError(`vehicle presets: ${err.message}`);
   }
   const exSel = $("#example-select");
@@ -65,6 +66,7 @@ async function loadCatalogue() {
     state.examples = normaliseExamples(await api.examples());
     for (const ex of state.examples) exSel.append(new Option(`${ex.title}${ex.mode === "threshold" ? " (threshold)" : ""}`, ex.name));
   } catch (err) {
+    if (needsKey(err)) return;
     showFormError(`examples: ${err.message}`);
   }
   presetSel.value = form.scenarioBase.vehicle?.preset ?? ""; // options arrived after the form was filled
@@ -85,6 +87,17 @@ function showFormError(text) {
   const box = $("#form-error");
   box.textContent = text;
   box.hidden = !text;
+}
+
+/** A 401: point at the API key field instead of failing quietly. */
+function needsKey(err) {
+  const keyInput = $("#api-key");
+  if (!(err instanceof ApiError) || err.status !== 401) return false;
+  keyInput.classList.add("invalid");
+  showFormError(getApiKey() ? "The API key was refused: check it (top right) and save again."
+    : "This service needs an API key: enter it at the top right and save.");
+  keyInput.focus();
+  return true;
 }
 
 function setMode(mode, notify = true) {
@@ -141,7 +154,7 @@ async function submit(event) {
       jobs.add(job);
     }
   } catch (err) {
-    reportSubmitError(err);
+    if (!needsKey(err)) reportSubmitError(err);
   } finally {
     button.disabled = false;
   }
@@ -245,6 +258,8 @@ $("#api-key").value = getApiKey();
 $("#key-form").addEventListener("submit", (e) => {
   e.preventDefault();
   setApiKey($("#api-key").value.trim());
+  $("#api-key").classList.remove("invalid");
+  showFormError("");
   checkService();
   loadCatalogue();
 });
