@@ -1,4 +1,4 @@
-"""A worker process that dies mid-run: the job is delivered again and still succeeds."""
+"""Real worker processes: a pool process killed mid-run, a run past its time limit."""
 
 from __future__ import annotations
 
@@ -23,6 +23,16 @@ def pool_children(pid: int) -> list[int]:
     return [int(c) for c in children]
 
 
+def wait_end(procs, job_url, timeout_s):
+    import httpx
+
+    def ended():
+        status = httpx.get(job_url, timeout=10).json()
+        return status if status["status"] in ("succeeded", "failed", "cancelled") else None
+
+    return procs.wait_for(ended, timeout_s, f"{job_url} to end")
+
+
 def test_a_killed_pool_process_makes_the_job_run_again(make_processes):
     import httpx
 
@@ -40,11 +50,22 @@ def test_a_killed_pool_process_makes_the_job_run_again(make_processes):
     (child,) = pool_children(worker.pid)
     os.kill(child, signal.SIGKILL)
 
-    def ended():
-        status = httpx.get(url + location, timeout=10).json()
-        return status if status["status"] in ("succeeded", "failed", "cancelled") else None
-
-    final = procs.wait_for(ended, 120, "the job to end after its redelivery")
+    final = wait_end(procs, url + location, 120)
     assert final["status"] == "succeeded", final
     assert "WorkerLostError" in procs.log()
     assert httpx.get(f"{url}{location}/result", timeout=10).json()["summary"]["governing"]
+
+
+def test_a_run_past_its_soft_time_limit_fails_as_time_limit(make_processes):
+    import httpx
+
+    procs = make_processes("embedded", RIDESAFE_TASK_SOFT_TIME_LIMIT_S="1",
+                           RIDESAFE_TASK_TIME_LIMIT_S="30")
+    procs.worker(pool="prefork")
+    url = procs.api()
+    procs.wait_until_ready(url)
+    location = httpx.post(f"{url}/v1/simulations", json=RUN, timeout=30).headers["Location"]
+
+    final = wait_end(procs, url + location, 60)
+    assert final["status"] == "failed"
+    assert final["error"]["code"] == "time_limit"
