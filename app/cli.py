@@ -45,7 +45,7 @@ def read_request(path: str, model: type[BaseModel]) -> dict[str, Any]:
     except ValidationError as exc:
         from app.main import describe
 
-        lines = [f"{e['field']}: {e['msg']}" for e in map(describe, exc.errors())]
+        lines = [f"{d['field']}: {d['msg']}" for d in (describe(dict(e)) for e in exc.errors())]
         raise CliError(f"{path}: " + "; ".join(lines), BAD_INPUT) from exc
 
 

@@ -129,7 +129,9 @@ class RedisJobStore(JobStore):
     def add_unit(self, job_id: str, index: int, result: Record) -> int:
         key = self._key(job_id, "units")
         pipe = self.redis.pipeline()
-        pipe.hset(key, str(index), json.dumps(result)).expire(key, self.ttl_s).hlen(key)
+        pipe.hset(key, str(index), json.dumps(result))
+        pipe.expire(key, self.ttl_s)
+        pipe.hlen(key)
         return int(pipe.execute()[-1])
 
     def units(self, job_id: str) -> dict[int, Record]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import redis
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
@@ -41,11 +42,18 @@ async def validation_error(_: Request, exc: Exception) -> JSONResponse:
     return JSONResponse({"message": message, "detail": errors}, status_code=422)
 
 
+async def store_unavailable(_: Request, exc: Exception) -> JSONResponse:
+    """503 when Redis (job store or broker) does not answer: the request may be retried."""
+    return JSONResponse({"detail": f"the job store is not reachable: {exc}"}, status_code=503,
+                        headers={"Retry-After": "5"})
+
+
 def create_app() -> FastAPI:
     app = FastAPI(title="RideSafe", version="0.1.0",
                   description="Riding safety of a high-speed train on a bridge-subgrade "
                               "transition zone under foundation settlement.")
     app.add_exception_handler(RequestValidationError, validation_error)
+    app.add_exception_handler(redis.RedisError, store_unavailable)
     for module in (simulations, threshold_searches, mappings, catalogue):
         app.include_router(module.router, prefix="/v1")
     app.include_router(health.router)

@@ -234,3 +234,14 @@ def test_api_keys_are_required_and_each_key_sees_only_its_jobs(client, keyed):
     assert client.get(f"/v1/simulations/{job_id}", headers=beta).status_code == 404
     assert client.delete(f"/v1/simulations/{job_id}", headers=beta).status_code == 404
     assert client.get("/healthz").status_code == 200
+
+
+def test_an_unreachable_job_store_is_503_not_500(client):
+    from app.api.deps import get_store
+    from app.jobs import RedisJobStore
+    from app.main import app
+
+    app.dependency_overrides[get_store] = lambda: RedisJobStore("redis://127.0.0.1:1/0", 60)
+    answer = client.get("/v1/simulations/0123abcd")
+    assert answer.status_code == 503 and answer.headers["Retry-After"] == "5"
+    assert client.post("/v1/simulations", json=PIER_10MM).status_code == 503
