@@ -9,7 +9,7 @@ import pytest
 import scipy.sparse.linalg as spla
 
 from solver.assembly import build_line_model
-from solver.errors import InvalidModelError
+from solver.errors import InvalidModelError, SingularSystemError
 from solver.mapping import (
     GAP_TOL_M,
     mapping_from_scenario,
@@ -184,3 +184,25 @@ def test_halving_element_sizes_changes_the_peak_by_under_1_percent(model, fine, 
     coarse_peak = solve_mapping(model, settlement).summary()["rail_down_max_mm"]
     fine_peak = solve_mapping(fine, settlement).summary()["rail_down_max_mm"]
     assert fine_peak == pytest.approx(coarse_peak, rel=1e-2)
+
+
+def test_separated_state_feeds_the_dynamic_structure(model, bending):
+    """The settled state drops the separated springs and stays factorisable."""
+    s = model.structure(bending.active)
+    off = ~bending.active
+    # newly separated, plus those open under self-weight that the settlement did not close
+    assert bending.separated_springs <= off.sum() <= (bending.separated_springs
+                                                      + bending.separated_undisturbed)
+    dK = model.structure().K - s.K
+    G = model.pieces.G[np.flatnonzero(off)]
+    expected = G.T @ (model.pieces.k_N_m[off][:, None] * G)
+    assert abs(dK - expected).max() < 1e-9 * abs(expected).max()
+    u = spla.splu(s.K.tocsc()).solve(model.track_gravity_N)
+    assert np.all(np.isfinite(u))
+
+
+def test_a_floating_structure_is_reported_as_singular(model):
+    lonely = np.zeros(model.pieces.n, dtype=bool)  # no springs at all: rail and slabs float
+    with pytest.raises(SingularSystemError):
+        solve_contact(model.K_elements, model.pieces, model.track_gravity_N,
+                      active=lonely & ~model.pieces.compression_only)
