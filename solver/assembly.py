@@ -102,7 +102,7 @@ def natural_frequencies_hz(K: sp.sparray, M: sp.sparray, n_modes: int, sigma_hz:
     sigma = (2.0 * np.pi * sigma_hz) ** 2
     try:
         lam, modes = spla.eigsh(sp.csc_array(K), k=n_modes, M=sp.csc_array(M), sigma=sigma,
-                                which="LM")
+                                which="LM", v0=np.ones(K.shape[0]))  # fixed start: reproducible
     except RuntimeError as err:  # singular shifted matrix
         raise SingularSystemError(f"eigenvalue shift-invert failed: {err}") from err
     order = np.argsort(lam)
@@ -293,6 +293,20 @@ def girder_on_bearings(length_m: float, track: TrackParameters, element_length_m
     return sp.csr_array(K + springs), M
 
 
+def _element_matrices(meshes: LineMeshes, soil_KM: tuple[sp.csr_array, sp.csr_array],
+                      ray_girder: tuple[float, float], ray_soil: tuple[float, float], n_dof: int
+                      ) -> tuple[sp.csr_array, sp.csr_array, sp.csr_array]:
+    """K, M and Rayleigh C (girders, soil) of all elements, without springs."""
+    beams = [beam_matrices(b, n_dof) for b in (meshes.rail, meshes.slab, meshes.base_plate)]
+    K_g, M_g = beam_matrices(meshes.girder, n_dof)
+    K_s, M_s = soil_KM
+    K = sp.csr_array(sum(k for k, _ in beams) + K_g + K_s)
+    M = sp.csr_array(sum(m for _, m in beams) + M_g + M_s)
+    C = sp.csr_array(ray_girder[0] * M_g + ray_girder[1] * K_g
+                     + ray_soil[0] * M_s + ray_soil[1] * K_s)
+    return K, M, C
+
+
 def build_line_model(line: LineSpec, mesh: SolverSpec, *,
                      extension_m: tuple[float, float] = (30.0, 30.0)) -> LineModel:
     """Assemble the default-parameter line model with ``line.track`` overrides.
@@ -322,11 +336,7 @@ def build_line_model(line: LineSpec, mesh: SolverSpec, *,
                                   track.soil_damping_f2_Hz)
     K_soil, M_soil = soil_matrices(soil, n_dof)
     pieces = _pieces(geometry, layout, meshes, track, ray_g[1], K_soil)
-    mats = [beam_matrices(b, n_dof) for b in (rail, slab, plate, girder)]
-    K_g, M_g = mats[3]
-    K_el = sp.csr_array(sum(m[0] for m in mats) + K_soil)
-    M = sp.csr_array(sum(m[1] for m in mats) + M_soil)
-    C_el = sp.csr_array(ray_g[0] * M_g + ray_g[1] * K_g + ray_s[0] * M_soil + ray_s[1] * K_soil)
+    K_el, M, C_el = _element_matrices(meshes, (K_soil, M_soil), ray_g, ray_s, n_dof)
     gravity = sum(beam_gravity(b, n_dof) for b in (rail, slab, plate))
     info = {"dofs": n_dof, "rail_nodes": rail.x_m.size, "slabs": layout.slab_x_m.shape[0],
             "base_plates": layout.plate_x_m.shape[0], "girder_elements": girder.elements.shape[0],
