@@ -130,6 +130,8 @@ export function heatmap(el, x, y, z, ax) {
     colorscale: ax.colorscale || "Viridis",
     reversescale: Boolean(ax.reverse),
     zmid: ax.zmid,
+    zmax: ax.zmax,
+    zmin: ax.zmax !== undefined ? 0 : undefined,
     colorbar: { title: { text: axisTitle(zl, zu), side: "right" }, thickness: 14 },
     hovertemplate: `${xl}: %{x:.4~g} ${xu}<br>${yl}: %{y:.4~g} ${yu}<br>${zl}: %{z:.4~g} ${zu}<extra></extra>`,
   };

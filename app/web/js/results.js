@@ -149,8 +149,14 @@ export function lineMarks(scenario, within = [-Infinity, Infinity]) {
   marks = marks.filter(([x]) => x >= lo && x <= hi);
   const shapes = marks.map(([x]) => ({ type: "line", xref: "x", yref: "paper", x0: x, x1: x, y0: 0, y1: 1,
     line: { color: "#9aa7b2", width: 1, dash: "dot" }, layer: "below" }));
-  const annotations = marks.map(([x, text]) => ({ x, y: 1, xref: "x", yref: "paper", text, showarrow: false,
-    yanchor: "bottom", font: { size: 9, color: "#6b7884" } }));
+  const close = 0.12 * ((marks.at(-1)?.[0] ?? 0) - (marks[0]?.[0] ?? 0)); // labels nearer than this stagger
+  const annotations = [];
+  marks.forEach(([x, text], i) => {
+    const prev = annotations[i - 1];
+    const yshift = prev && x - prev.x < close && prev.yshift === 0 ? 10 : 0;
+    annotations.push({ x, y: 1, xref: "x", yref: "paper", text, showarrow: false, yanchor: "bottom", yshift,
+      font: { size: 9, color: "#6b7884" } });
+  });
   return { shapes, annotations };
 }
 
@@ -239,20 +245,27 @@ function spaceTimePlot(parent, block, scenario) {
 function spectrogramPlot(parent, block) {
   const g = gridBlock(block);
   if (!g || !block.t_s || !block.f_hz) return;
-  const fCut = energyBand(block.f_hz, block[g.zKey]);
-  const title = "S-transform of the car-body acceleration" +
-    (fCut ? ` (shown to ${fmt(fCut, 3)} Hz, 99 % of the energy; double-click for all)` : "");
-  heatmap(plotBox(parent, "plot-s-transform", title, true), block.t_s, block.f_hz, block[g.zKey],
+  const f = block.f_hz;
+  const z = block[g.zKey];
+  const rows = z.length === f.length ? z : z[0].map((_, j) => z.map((r) => r[j])); // (n_f, n_t)
+  // The f = 0 row is the signal's mean: kept in the data, left out of the view and colours.
+  const skip = f[0] === 0 && f.length > 2 ? 1 : 0;
+  const shown = rows.slice(skip);
+  const fCut = energyBand(f.slice(skip), shown);
+  const zmax = shown.reduce((m, r) => r.reduce((mm, v) => (isNum(v) ? Math.max(mm, v) : mm), m), 0);
+  const parts = [fCut ? `shown to ${fmt(fCut, 3)} Hz, 99 % of the energy` : "", skip ? "mean (0 Hz) left out" : ""];
+  const note = parts.filter(Boolean).join("; ");
+  const title = `S-transform of the car-body acceleration${note ? ` (${note}; double-click for all)` : ""}`;
+  heatmap(plotBox(parent, "plot-s-transform", title, true), block.t_s, f, rows,
     { x: ["time", "s"], y: ["frequency", "Hz"], z: [labelOf(g.zKey), unitOf(g.zKey)],
-      yRange: fCut ? [block.f_hz[0], fCut] : undefined });
+      yRange: fCut || skip ? [f[skip], fCut || f.at(-1)] : undefined, zmax: zmax > 0 ? zmax : undefined });
 }
 
 /**
  * The frequency below which 99 % of the spectrogram's energy lies, when that is under half
- * the band shown (else null: show all). z: (n_f, n_t) or (n_t, n_f).
+ * the band (else null: show all). rows: (n_f, n_t).
  */
-export function energyBand(f, z) {
-  const rows = z.length === f.length ? z : z[0].map((_, j) => z.map((r) => r[j]));
+export function energyBand(f, rows) {
   const e = rows.map((r) => r.reduce((acc, v) => acc + (isNum(v) ? v * v : 0), 0));
   const total = e.reduce((a, b) => a + b, 0);
   if (!(total > 0)) return null;
