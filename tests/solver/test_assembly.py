@@ -110,14 +110,17 @@ def _rail_under_wheels(model, x_wheels):
     return np.sum(w * u[dofs], axis=1)
 
 
-@pytest.mark.parametrize("front_m", [-10.0, 246.0])  # default first and last positions (256 m)
-def test_track_ends_are_far_enough_from_the_train(front_m):
-    short = build_line_model(LineSpec(), SolverSpec(), extension_m=(40.0, 10.0))
+@pytest.mark.parametrize("front_m, sign, extension", [  # first and last positions of a 256 m run
+    (-10.0, 1, (40.0, 10.0)), (246.0, 1, (40.0, 10.0)),  # bridge to subgrade, from 10 m before
+    (260.0, -1, (10.0, 40.0)), (4.0, -1, (10.0, 40.0)),  # subgrade to bridge
+])
+def test_track_ends_are_far_enough_from_the_train(front_m, sign, extension):
+    short = build_line_model(LineSpec(), SolverSpec(), extension_m=extension)
     long = build_line_model(LineSpec(), SolverSpec(), extension_m=(160.0, 160.0))
-    wheels = front_m - WHEELBASE_OFFSETS_M
+    wheels = front_m - sign * WHEELBASE_OFFSETS_M
     w_short, w_long = _rail_under_wheels(short, wheels), _rail_under_wheels(long, wheels)
     assert np.all(w_long > 1e-4)
-    assert w_short == pytest.approx(w_long, rel=1e-4)  # measured: 8e-7 (start), 5e-9 (end)
+    assert w_short == pytest.approx(w_long, rel=1e-4)  # measured: < 1e-6
 
 
 def test_static_rail_deflection_under_a_car(model):
