@@ -77,6 +77,19 @@ def test_default_girder_frequency_in_expected_band(model):
     assert 5.1 <= model.girder_frequencies_hz[0] <= 5.9  # REFERENCE §2
 
 
+def test_full_line_has_its_first_girder_mode_in_the_band(model):
+    """With the track's mass on it the first girder-dominated mode stays in 5.1-5.9 Hz."""
+    s = model.structure()
+    f, modes = natural_frequencies_hz(s.K, s.M, 12, sigma_hz=4.0)
+    girder = np.zeros(s.n_dof, dtype=bool)
+    girder[model.meshes.girder.dofs.ravel()] = True
+    energy = modes * (s.M @ modes)
+    fraction = energy[girder].sum(axis=0) / energy.sum(axis=0)
+    first = f[np.argmax(fraction > 0.8)]
+    assert np.any(fraction > 0.8) and 5.1 <= first <= 5.9  # measured 5.41 Hz
+    assert first < model.girder_frequencies_hz[0]  # the track's mass lowers it
+
+
 def test_rayleigh_damping_gives_target_ratio_at_both_modes(model):
     alpha, beta = model.rayleigh_girder
     for f in model.girder_frequencies_hz:
