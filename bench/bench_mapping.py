@@ -1,6 +1,7 @@
 """Benchmark of the default mapping answer: DOFs, assembly, factorisation, solve.
 
-Run: ``python bench/bench_mapping.py`` (target: whole default answer < 2 s).
+Run from the repository root: ``PYTHONPATH=. python bench/bench_mapping.py``
+(target: the whole default answer in < 2 s).
 Prints the best of ``--repeat`` runs of each stage on this machine.
 """
 

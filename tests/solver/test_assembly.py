@@ -142,3 +142,22 @@ def test_static_rail_deflection_under_a_car(model):
     subgrade = _rail_under_wheels(model, 220.0 + 8.75 + np.array([1.25, -1.25, -16.25, -18.75]))
     assert 0.4e-3 < mid_span_3.max() < 1.0e-3
     assert 0.8e-3 < subgrade.max() < 2.0e-3
+
+
+def test_which_springs_are_compression_only(model):
+    p = model.pieces
+    unilateral = p.of_kind("ca_mortar", "plate_girder", "plate_soil", "plate_bed")
+    assert np.array_equal(p.compression_only, unilateral)
+    assert p.of_kind("fastener").sum() == model.layout.fastener_x_m.size
+    assert p.of_kind("bearing").sum() == 2 * model.geometry.n_spans
+
+
+def test_track_gravity_is_the_track_weight(model):
+    """Self-weight of rail, slab and base plate only (docs/model.md), per rail."""
+    g, t, m = 9.81, model.track, model.meshes
+    w_dofs = np.concatenate([b.dofs[:, 0] for b in (m.rail, m.slab, m.base_plate)])
+    total = sum((b.mass_kg_m * b.lengths_m).sum() for b in (m.rail, m.slab, m.base_plate)) * g
+    assert model.track_gravity_N[w_dofs].sum() == pytest.approx(total, rel=1e-12)
+    assert np.all(model.track_gravity_N[m.girder.dofs.ravel()] == 0.0)
+    slab_per_m = 0.5 * t.slab_density_kg_m3 * t.slab_width_m * t.slab_thickness_m
+    assert m.slab.mass_kg_m[0] == pytest.approx(slab_per_m)  # half the slab per rail
