@@ -109,3 +109,47 @@ def error_next_to_search(page, path: str) -> str:
     note = page.locator(f"label:has([data-search-field='{path}']) .field-error")
     note.wait_for(timeout=10_000)
     return note.inner_text()
+
+
+def test_page_helpers(dashboard):
+    """The dashboard's pure helpers, imported as the page imports them."""
+    dashboard.open()
+    out = dashboard.page.evaluate("""async () => {
+      const f = await import('/js/form.js');
+      const c = await import('/js/csv.js');
+      const r = await import('/js/results.js');
+      const p = await import('/js/plots.js');
+      const flat = Array.from({length: 20}, () => [1, 1]);
+      const low = Array.from({length: 20}, (_, i) => (i < 2 ? [5, 5] : [0, 0]));
+      const f20 = Array.from({length: 20}, (_, i) => i + 1);
+      return {
+        tagged: f.matchPath(['settlement', 'pier', 'amplitude_mm'],
+                            ['settlement.kind', 'settlement.pier', 'settlement.amplitude_mm']),
+        indexed: f.matchPath(['speeds_kmh', 1], ['speeds_kmh', 'tolerance_mm']),
+        unknown: f.matchPath(['solver', 'max_dofs'], ['solver.dt_s', 'speed_kmh']),
+        segs: f.locSegments(['body', 'line', 'bridge', 'spans']),
+        csv: c.seriesCsv({t_s: [0, 0.5], force_kN: [[1, 2], [3, 4]], other: [9]}, 't_s'),
+        value: r.indexValue({carbody_acc_min_ms2: -0.3, carbody_acc_max_ms2: 0.4},
+                            'carbody_acc_ms2'),
+        rate: r.indexValue({wheel_load_reduction_rate_max: 0.2}, 'wheel_load_reduction_rate'),
+        bandLow: r.energyBand(f20, low),
+        bandFlat: r.energyBand(f20, flat),
+        units: ['x_front_m', 'carbody_acc_ms2', 'rail_mm', 'fastener_force_N', 'f_hz']
+                 .map(p.unitOf),
+        marks: r.lineMarks({line: {bridge: {spans: 5, span_length_m: 32},
+                                   transition: {length_m: 20}}})
+                .annotations.map(a => [a.x, a.text]),
+      };
+    }""")
+    assert out["tagged"] == "settlement.amplitude_mm"  # the union tag "pier" is skipped
+    assert out["indexed"] == "speeds_kmh"
+    assert out["unknown"] is None
+    assert out["segs"] == ["line", "bridge", "spans"]
+    assert out["csv"] == "t_s,force_kN_1,force_kN_2\n0,1,3\n0.5,2,4\n"
+    assert out["value"] == ["carbody_acc_max_ms2", 0.4]
+    assert out["rate"] == ["wheel_load_reduction_rate_max", 0.2]
+    assert out["bandLow"] == 8  # energy below 2 Hz; at least 8 rows stay in view
+    assert out["bandFlat"] is None  # spread over the band: show all
+    assert out["units"] == ["m", "m/s²", "mm", "N", "Hz"]
+    assert out["marks"] == [[0, "P1"], [32, "P2"], [64, "P3"], [96, "P4"], [128, "P5"],
+                            [160, "abutment"], [180, "transition end"]]

@@ -48,16 +48,20 @@ function isSubsequence(short, long) {
 }
 
 /**
- * The form path that a location points at: the longest known path whose segments appear in
- * order in the location and start with the same segment (pydantic puts union tags such as
- * "pier" between a field's parts: ["settlement", "pier", "amplitude_mm"]).
+ * The form path that a location points at: a known path whose segments appear in order in
+ * the location, starting with the same segment (pydantic may put union tags such as "pier"
+ * between a field's parts: ["settlement", "pier", "amplitude_mm"]); one ending in the
+ * location's last field name first, then the longest.
  */
 export function matchPath(segs, paths) {
+  const last = [...segs].reverse().find((s) => typeof s === "string");
   let best = null;
+  let bestScore = -1;
   for (const p of paths) {
     const ps = p.split(".");
     if (String(segs[0]) !== ps[0] || !isSubsequence(ps, segs)) continue;
-    if (!best || ps.length > best.split(".").length) best = p;
+    const score = ps.length + (ps.at(-1) === last ? 100 : 0); // the field named last wins
+    if (score > bestScore) [best, bestScore] = [p, score];
   }
   return best;
 }
