@@ -39,8 +39,8 @@ G = 9.81  # m/s^2, for the seed's 0.13 g
 class Runner:
     """Runs (or loads from the cache) each named case."""
 
-    def __init__(self, cache: Path, fresh: bool) -> None:
-        self.cache, self.fresh = cache, fresh
+    def __init__(self, cache: Path, fresh: bool, solver: dict[str, Any] | None = None) -> None:
+        self.cache, self.fresh, self.solver = cache, fresh, solver
         cache.mkdir(parents=True, exist_ok=True)
         self.wall_s: dict[str, float] = {}
 
@@ -58,14 +58,26 @@ class Runner:
     def scenario(self, name: str, body: dict[str, Any] | None = None) -> dict[str, Any]:
         from solver.simulate import simulate
 
-        body = seed_cases.SCENARIOS[name] if body is None else body
+        body = self._with_solver(seed_cases.SCENARIOS[name] if body is None else body)
         return self._cached(name, lambda: simulate(scenario_from_dict(body)))
 
     def search(self, name: str, body: dict[str, Any] | None = None) -> dict[str, Any]:
         from solver.threshold import run_threshold_search
 
         body = seed_cases.SEARCHES[name] if body is None else body
+        if self.solver:
+            body = {**body, "base": self._with_solver(body.get("base", {}))}
         return self._cached(name, lambda: run_threshold_search(threshold_search_from_dict(body)))
+
+
+    def _with_solver(self, body: dict[str, Any]) -> dict[str, Any]:
+        if not self.solver:
+            return body
+        return {**body, "solver": {**body.get("solver", {}), **self.solver}}
+
+
+# coarse settings for a quick look at the whole report (not the validation itself)
+COARSE = {"dt_s": 5e-4, "soil_element_size_m": 1.0, "girder_element_length_m": 2.0}
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -111,7 +123,7 @@ def peak_band(st: dict[str, np.ndarray]) -> float:
 
 
 def pct(new: float, old: float) -> str:
-    return f"{100.0 * (new - old) / old:+.1f} %"
+    return f"{100.0 * (new - old) / old:+.1f} %" if old else "—"
 
 
 def table(header: list[str], rows: list[list[Any]]) -> list[str]:
@@ -288,6 +300,52 @@ def section_thresholds(run: Runner, fig: Figures, full: bool) -> list[str]:
     return lines + [""]
 
 
+def hanging_track(name: str, body: dict[str, Any], solver_overrides: dict[str, Any] | None,
+                  ) -> dict[str, Any]:
+    """Indices with the mapping's separated springs removed (SPEC 2.2) and with all kept.
+
+    Uses :mod:`solver.simulate`'s own steps (plan_run, couple, run_dynamics) so that only
+    the active set differs between the two runs.
+    """
+    from solver import simulate as sim
+    from solver.assembly import build_line_model
+    from solver.mapping import solve_mapping
+    from solver.safety import assess
+    from solver.vehicle import build_train, resolve_vehicle
+
+    if solver_overrides:
+        body = {**body, "solver": {**body.get("solver", {}), **solver_overrides}}
+    sc = scenario_from_dict(body)
+    train = build_train(resolve_vehicle(sc.vehicle), sc.train.cars)
+    geometry, extension = sim.plan_run(sc, train)
+    line_model = build_line_model(sc.line, sc.solver, extension_m=extension)
+    mapping = solve_mapping(line_model, sc.settlement)
+    out = {"separated_springs": int((~mapping.active).sum()), "n_springs": int(mapping.active.size)}
+    for label, active in (("removed", mapping.active), ("kept", None)):
+        structure = line_model.structure(active)
+        result = sim.run_dynamics(sim.couple(structure, train),
+                                  sim._scenario_profile(sc, structure, mapping), geometry)
+        out[label] = assess(sim.run_signals(result, geometry.speed_ms),
+                            overrides=sc.limits)["summary"]
+    return out
+
+
+def section_hanging(run: Runner) -> list[str]:
+    name = "seed_fig13_pier6_20mm_350kmh"
+    res = run._cached(f"{name}_hanging", lambda: hanging_track(
+        name, seed_cases.SCENARIOS[name], run.solver))
+    keys = ["rail_displacement_max_mm", "wheel_rail_force_max_kN", "wheel_rail_force_min_kN",
+            "wheel_load_reduction_rate_max", "carbody_acc_max_ms2", "safe"]
+    return ["## 6b. Separated interlayer springs in the dynamic run (pier 6, 20 mm, 350 km/h)", "",
+            f"The mapping separates {res['separated_springs']} of {res['n_springs']} springs. "
+            "SPEC 2.2 keeps them removed in the dynamic run (a step beyond the seed); the seed "
+            "keeps the structure intact and feeds only the rail deformation. In a linear model a "
+            "removed spring never re-closes, so the track over the gap hangs on the rail alone "
+            "under the wheels:", "",
+            *table(["index", "separated springs removed (default)", "all springs kept (seed)"],
+                   [[k, res["removed"][k], res["kept"][k]] for k in keys]), ""]
+
+
 DIFFERENCES = """## 7. Why our numbers differ from the seed's
 
 - **Vehicle.** The seed takes its train parameters from its Ref. [31] without listing them; we
@@ -311,15 +369,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fresh", action="store_true", help="ignore cached results")
     ap.add_argument("--cache", type=Path, default=ROOT / ".validation_cache")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "validation.md")
+    ap.add_argument("--coarse", action="store_true",
+                    help="coarse mesh and 0.5 ms step: a quick look, not the validation")
     args = ap.parse_args(argv)
-    run, fig = Runner(args.cache, args.fresh), Figures(args.out.parent / "validation")
+    cache = args.cache / ("coarse" if args.coarse else "default")
+    run = Runner(cache, args.fresh, COARSE if args.coarse else None)
+    fig = Figures(args.out.parent / "validation")
     start = time.perf_counter()
     body = [*section_undisturbed(run, fig), *section_pier(run, fig),
             *section_time_frequency(run, fig), *section_bending(run, fig), *section_fastener(run),
-            *section_thresholds(run, fig, args.full), DIFFERENCES]
+            *section_thresholds(run, fig, args.full), *section_hanging(run), DIFFERENCES]
+    flags = (" --full" if args.full else "") + (" --coarse" if args.coarse else "")
+    stamp = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     head = ["# Validation: the seed's studies reproduced", "",
-            "Generated by `python tools/validation_report.py" + (" --full" if args.full else "")
-            + f"` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} "
+            f"Generated by `python tools/validation_report.py{flags}` on {stamp} "
             f"({time.perf_counter() - start:.0f} s this run; cached cases reused). "
             "Every case is an example request in `examples/` (`tools/seed_cases.py`).", ""]
     args.out.write_text("\n".join(head + body) + "\n")
