@@ -143,12 +143,19 @@ def wheel_path(model: CoupledModel, profile: Profile, geometry: RunGeometry) -> 
                         hertz_constant(train.params.wheel_radius_m))
 
 
-def static_start(model: CoupledModel, path: ContactPath) -> NDArray[np.float64]:
-    """Static equilibrium of train + structure at the start position, (n,) m.
+SLOPE_STEP_M = 1e-3  # assumption: central-difference half step for the profile's start slope
+
+
+def static_start(model: CoupledModel, path: ContactPath, profile: Profile, geometry: RunGeometry
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Initial displacement, velocity and acceleration, (n,) each: static equilibrium.
 
     The half vehicle is statically determinate: its wheel loads are known. The
     structure is solved under them, then each wheel is placed on the rail plus
-    irregularity plus its Hertz compression, and the vehicle follows.
+    irregularity plus its Hertz compression, and the vehicle follows. So that
+    a rough profile does not start with an impact, the wheels also move with
+    the profile's vertical rate under them (speed times slope) and the car body
+    and bogies follow quasi-statically; the structure starts at rest.
     """
     s, train = model.structure, model.train
     loads = train.static_wheel_load_N
@@ -161,9 +168,14 @@ def static_start(model: CoupledModel, path: ContactPath) -> NDArray[np.float64]:
     u = np.concatenate([u_s, np.zeros(train.n_dof)])
     rail = path.rail_displacement(0, u)
     wheel_z = rail + path.irregularity_m[0] + hertz_compression(loads, path.hertz_G)
-    _, z = train.static_state(wheel_z)
-    u[s.n_dof:] = z
-    return u
+    u[s.n_dof:] = train.static_state(wheel_z)[1]
+    x0, h = path.x_m[0], SLOPE_STEP_M * geometry.direction
+    rate = geometry.speed_ms * (profile(x0 + h) - profile(x0 - h)) / (2 * h)
+    v = np.zeros_like(u)
+    v[s.n_dof:] = train.follow(rate)
+    a = np.zeros_like(u)
+    a[s.n_dof:] = -np.linalg.solve(train.M, train.C @ v[s.n_dof:])  # statics balance the rest
+    return u, v, a
 
 
 def run_dynamics(model: CoupledModel, profile: Profile, geometry: RunGeometry, *,
@@ -186,9 +198,9 @@ def run_dynamics(model: CoupledModel, profile: Profile, geometry: RunGeometry, *
     probes = np.concatenate([model.n_structure + train.carbody_dofs.ravel(), s.girder_midspan_dofs])
     recording = Recording(probes.astype(np.int64), rail_w if field_every else rail_w[:0],
                           max(field_every, 1), s.soil_surface_dofs.astype(np.int64))
-    u0 = static_start(model, path)
-    run = RunInput(model.system, geometry.dt_s, geometry.n_steps, u0, np.zeros_like(u0),
-                   np.zeros_like(u0), path, None, s.rail.dofs, recording, NEWMARK[newmark])
+    u0, v0, a0 = static_start(model, path, profile, geometry)
+    run = RunInput(model.system, geometry.dt_s, geometry.n_steps, u0, v0, a0, path, None,
+                   s.rail.dofs, recording, NEWMARK[newmark])
     if integrator == "fast":
         hist = integrate_fast(run, progress, factor)
     elif integrator == "reference":

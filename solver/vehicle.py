@@ -203,12 +203,23 @@ class TrainModel:
         """
         w = self.wheel_dofs
         free = np.setdiff1d(np.arange(self.n_dof), w)
-        z = np.zeros(self.n_dof)
-        z[w] = wheel_z_m
-        rhs = self.gravity_N[free] - self.K[np.ix_(free, w)] @ wheel_z_m
-        z[free] = np.linalg.solve(self.K[np.ix_(free, free)], rhs)
+        z = self.follow(wheel_z_m)
+        z[free] += np.linalg.solve(self.K[np.ix_(free, free)], self.gravity_N[free])
         loads = self.gravity_N[w] - self.K[w] @ z
         return loads, z
+
+    def follow(self, wheel_z_m: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(n,) quasi-static motion of all DOFs when the wheelsets move by ``wheel_z_m`` (m,).
+
+        Linear and weightless: ``z_free = -K_ff^-1 K_fw z_w``; applied to velocities it gives
+        the vehicle following its wheels without suspension forces from gravity.
+        """
+        w = self.wheel_dofs
+        free = np.setdiff1d(np.arange(self.n_dof), w)
+        z = np.zeros(self.n_dof)
+        z[w] = wheel_z_m
+        z[free] = np.linalg.solve(self.K[np.ix_(free, free)], -self.K[np.ix_(free, w)] @ wheel_z_m)
+        return z
 
     def carbody_acceleration(self, acc: NDArray[np.float64]) -> NDArray[np.float64]:
         """Car-body vertical acceleration at (centre, front bogie, rear bogie).

@@ -47,8 +47,8 @@ def test_fast_matches_reference_with_settlement_and_psd():
     assert fast.t_s.size == STEPS + 1
     assert np.ptp(ref.wheel_rail_force_N) > 2e3  # a dynamic window, not a constant
     assert _relative_force_error(fast, ref) < 1e-6
-    np.testing.assert_allclose(fast.carbody_acc_ms2, ref.carbody_acc_ms2, rtol=0,
-                               atol=1e-6 * np.abs(ref.carbody_acc_ms2).max())
+    # Newmark accelerations carry the displacements' solver tolerance times 1/(beta dt^2)
+    np.testing.assert_allclose(fast.carbody_acc_ms2, ref.carbody_acc_ms2, rtol=0, atol=1e-5)
     assert fast.history.counters["factorizations"] == 1
     assert ref.history.counters["factorizations"] >= STEPS
 
@@ -84,10 +84,15 @@ def test_static_start_is_in_equilibrium():
                                    "settlement": {"kind": "pier", "pier": 2, "amplitude_mm": 5.0}})
     setup = prepare_run(scenario)
     path = wheel_path(setup.model, setup.profile, setup.geometry)
-    u0 = static_start(setup.model, path)
+    u0, v0, a0 = static_start(setup.model, path, setup.profile, setup.geometry)
     dz = path.compression(0, u0)
+    rate = np.einsum("ij,ij->i", path.coeff[0], v0[path.dofs[0]])
+    np.testing.assert_allclose(rate, (path.irregularity_m[1] - path.irregularity_m[0]) / 1e-4,
+                               rtol=0.05)  # wheels ride along the profile: no start-up impact
+    assert np.max(np.abs(rate)) > 1e-3  # m/s: the settled rail does slope under the wheels
     np.testing.assert_allclose(hertz_force(dz, path.hertz_G), setup.model.train.static_wheel_load_N,
                                rtol=1e-10)
     system = setup.model.system
-    residual = system.K @ u0 - system.f_N - contact_load(path, 0, dz, system.n_dof)
+    residual = (system.M @ a0 + system.C @ v0 + system.K @ u0 - system.f_N
+                - contact_load(path, 0, dz, system.n_dof))
     assert np.max(np.abs(residual)) < 1e-8 * np.max(np.abs(system.f_N))
