@@ -111,6 +111,21 @@ def error_next_to_search(page, path: str) -> str:
     return note.inner_text()
 
 
+def test_a_running_job_can_be_cancelled(dashboard):
+    page = dashboard.page
+    dashboard.open("?poll_ms=100")
+    page.select_option("#example-select", EXAMPLE)  # the full 256 m run: long enough to cancel
+    page.click("#submit")
+    job = page.locator("#job-list li.job").first
+    page.wait_for_selector("#job-list li.job[data-status=running]", timeout=60_000)
+    job.locator("button.cancel").click()
+    page.wait_for_selector("#job-list li.job[data-status=cancelled]", timeout=10_000)
+    assert job.locator("button").count() == 0  # no result to open, nothing left to cancel
+    page.wait_for_timeout(500)  # a later poll must not bring the job back
+    assert job.get_attribute("data-status") == "cancelled"
+    assert dashboard.errors == []
+
+
 def test_page_helpers(dashboard):
     """The dashboard's pure helpers, imported as the page imports them."""
     dashboard.open()

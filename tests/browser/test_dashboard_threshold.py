@@ -1,6 +1,7 @@
 """The dashboard's threshold-search view in headless chromium against the real service.
 
-A two-speed search with short runs: the job's progress reaches 100 %, the threshold
+A two-speed search with short runs: its first row can be opened while it runs, the
+job's progress reaches 100 %, the threshold
 plot holds one curve per (settlement, transition length) and every evaluated run as a
 point, the table has a row per speed, and the CSV lists each evaluated run.
 """
@@ -39,11 +40,16 @@ def test_threshold_search_view(dashboard):
     assert not page.is_checked("#ts-bending")
     page.click("#submit")
 
+    # while the search runs, the rows done so far can be opened
+    page.click("#job-list li.job button.open:has-text('Partial')", timeout=240_000)
+    assert "Partial result: 1 row so far" in page.inner_text("#partial-note")
+    assert page.locator("#threshold-table tbody tr").count() == 1
+
     status, samples = dashboard.follow_progress(timeout_s=300)
     assert status == "succeeded", page.locator("#job-list .error").all_inner_texts()
     assert samples == sorted(samples) and samples[-1] == 100
 
-    page.wait_for_selector("#threshold-table", timeout=30_000)
+    page.wait_for_selector("#result:not(:has(#partial-note)) #threshold-table", timeout=30_000)
     rows = page.locator("#threshold-table tbody tr")
     assert rows.count() == 2
     assert rows.nth(0).locator("td").nth(2).inner_text() == "300"

@@ -324,7 +324,10 @@ export function groupName(row) {
 
 export function renderThreshold(root, result, partial = false) {
   const rows = result.rows || [];
-  if (partial) root.append(el("p", { class: "note" }, `Partial result: ${rows.length} rows so far.`));
+  if (partial) {
+    root.append(el("p", { class: "note", id: "partial-note" },
+      `Partial result: ${rows.length} row${rows.length === 1 ? "" : "s"} so far; the search is still running.`));
+  }
   const groups = new Map();
   for (const r of rows) {
     const g = groupName(r);
