@@ -36,11 +36,17 @@ from solver.stockwell import decimated_s_transform  # noqa: E402
 G = 9.81  # m/s^2, for the seed's 0.13 g
 
 
+class MissingCase(Exception):
+    """A case is not in the cache and ``--cached-only`` forbids running it."""
+
+
 class Runner:
     """Runs (or loads from the cache) each named case."""
 
-    def __init__(self, cache: Path, fresh: bool, solver: dict[str, Any] | None = None) -> None:
+    def __init__(self, cache: Path, fresh: bool, solver: dict[str, Any] | None = None,
+                 cached_only: bool = False) -> None:
         self.cache, self.fresh, self.solver = cache, fresh, solver
+        self.cached_only = cached_only
         cache.mkdir(parents=True, exist_ok=True)
         self.wall_s: dict[str, float] = {}
 
@@ -48,6 +54,8 @@ class Runner:
         path = self.cache / f"{name}.json"
         if path.exists() and not self.fresh:
             return json.loads(path.read_text())
+        if self.cached_only:
+            raise MissingCase(name)
         print(f"running {name} ...", file=sys.stderr, flush=True)
         start = time.perf_counter()
         result = compute()
@@ -363,6 +371,16 @@ DIFFERENCES = """## 7. Why our numbers differ from the seed's
 """
 
 
+def _or_missing(title: str, make) -> list[str]:
+    """A section's lines, or a note naming the first case not yet run."""
+    try:
+        return make()
+    except MissingCase as missing:
+        return [f"## {title}: not run yet", "",
+                f"Case `{missing}` is not in the cache; run the generator without "
+                "`--cached-only` to compute it.", ""]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--full", action="store_true", help="run the whole Fig. 11 threshold grid")
@@ -371,14 +389,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "validation.md")
     ap.add_argument("--coarse", action="store_true",
                     help="coarse mesh and 0.5 ms step: a quick look, not the validation")
+    ap.add_argument("--cached-only", action="store_true",
+                    help="write the report from cached cases only; list the others as not run")
     args = ap.parse_args(argv)
     cache = args.cache / ("coarse" if args.coarse else "default")
-    run = Runner(cache, args.fresh, COARSE if args.coarse else None)
+    run = Runner(cache, args.fresh, COARSE if args.coarse else None, args.cached_only)
     fig = Figures(args.out.parent / "validation")
     start = time.perf_counter()
-    body = [*section_undisturbed(run, fig), *section_pier(run, fig),
-            *section_time_frequency(run, fig), *section_bending(run, fig), *section_fastener(run),
-            *section_thresholds(run, fig, args.full), *section_hanging(run), DIFFERENCES]
+    sections = [("1. Undisturbed track", lambda: section_undisturbed(run, fig)),
+                ("2. Pier 6 settlement", lambda: section_pier(run, fig)),
+                ("3. Time-frequency picture", lambda: section_time_frequency(run, fig)),
+                ("4. Transition-zone bending", lambda: section_bending(run, fig)),
+                ("5. Fastener stiffness", lambda: section_fastener(run)),
+                ("6. Settlement thresholds", lambda: section_thresholds(run, fig, args.full)),
+                ("6b. Separated springs", lambda: section_hanging(run))]
+    body = [line for title, make in sections for line in _or_missing(title, make)]
+    body.append(DIFFERENCES)
     flags = (" --full" if args.full else "") + (" --coarse" if args.coarse else "")
     stamp = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     head = ["# Validation: the seed's studies reproduced", "",

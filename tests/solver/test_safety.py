@@ -208,3 +208,10 @@ def test_bad_signals_are_refused():
     bad[0, 3] = np.nan
     with pytest.raises(InvalidModelError):
         RunSignals(t, t, bad, np.full(4, P0), np.zeros((1, t.size)), V, 1e-3)
+
+
+def test_assessment_is_plain_json():
+    import json
+
+    out = assess(make_signals(), "GB/T5599-2019")
+    assert json.loads(json.dumps(out, allow_nan=False)) == out
