@@ -165,6 +165,9 @@ class MappingResult:
     rail_x_m : (n,) rail node positions; rail_m, rail_rotation : (n,) change of w, dw/dx;
     slab_m, base_plate_m, girder_m : (n,) change under the rail nodes (NaN where none);
     fastener_force_N : (n,) change of fastener force (NaN at nodes without one);
+    ca_mortar_N_m, base_plate_support_N_m : (n,) change of the line force of the CA mortar
+    and of the layer under the base plate (girder, soil or bed), averaged over the pieces
+    nearest each node, N/m (NaN where there is none);
     separated : (n,) a compression-only piece nearest this node separated due to the settlement;
     active : (n_pieces,) state after settlement (the dynamic run uses it);
     separated_by_kind : pieces separated due to the settlement, per layer kind;
@@ -179,6 +182,8 @@ class MappingResult:
     base_plate_m: NDArray[np.float64]
     girder_m: NDArray[np.float64]
     fastener_force_N: NDArray[np.float64]
+    ca_mortar_N_m: NDArray[np.float64]
+    base_plate_support_N_m: NDArray[np.float64]
     separated: NDArray[np.bool_]
     active: NDArray[np.bool_]
     separated_by_kind: dict[str, int]
@@ -222,28 +227,49 @@ class MappingResult:
         def mm(a: NDArray[np.float64]) -> list[float | None]:
             return [None if not np.isfinite(v) else round(1e3 * float(v), 9) for v in a]
 
+        def newton(a: NDArray[np.float64]) -> list[float | None]:
+            return [None if not np.isfinite(v) else round(float(v), 6) for v in a]
+
         return {"summary": self.summary(), "settlement_profile": {
             "x_m": [round(float(v), 6) for v in self.rail_x_m],
             "rail_mm": mm(self.rail_m), "slab_mm": mm(self.slab_m),
             "base_plate_mm": mm(self.base_plate_m), "girder_mm": mm(self.girder_m),
-            "fastener_force_N": [None if not np.isfinite(v) else round(float(v), 6)
-                                 for v in self.fastener_force_N],
+            "fastener_force_N": newton(self.fastener_force_N),
+            "ca_mortar_N_m": newton(self.ca_mortar_N_m),
+            "base_plate_support_N_m": newton(self.base_plate_support_N_m),
             "separated": [bool(v) for v in self.separated]}}
 
 
-def _under_rail(model: LineModel, du: NDArray[np.float64], off: NDArray[np.bool_],
-                ) -> tuple[NDArray, NDArray]:
-    """Fastener force change and flags of the rail nodes nearest to pieces ``off``, (n,) each."""
+def _nearest(nodes_m: NDArray[np.float64], x_m: NDArray[np.float64]) -> NDArray[np.int64]:
+    """Index of the node nearest to each x, (n,)."""
+    right = np.clip(np.searchsorted(nodes_m, x_m), 0, nodes_m.size - 1)
+    left = np.clip(right - 1, 0, nodes_m.size - 1)
+    return np.where(np.abs(nodes_m[left] - x_m) < np.abs(nodes_m[right] - x_m), left, right)
+
+
+def _line_force(pieces: Pieces, df: NDArray[np.float64], kinds: tuple[str, ...],
+                nodes_m: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Force per length of layer pieces ``kinds`` pooled at their nearest node, (n,) N/m."""
+    mask = pieces.of_kind(*kinds)
+    idx = _nearest(nodes_m, pieces.x_m[mask])
+    force = np.bincount(idx, df[mask], nodes_m.size)
+    length = np.bincount(idx, pieces.length_m[mask], nodes_m.size)
+    return np.where(length > 0, force / np.where(length > 0, length, 1.0), np.nan)
+
+
+def _under_rail(model: LineModel, base: ContactSolution, settled: ContactSolution,
+                gap: NDArray[np.float64]) -> dict[str, NDArray]:
+    """Force changes and separation flags at the rail nodes, (n,) each."""
     p, x = model.pieces, model.meshes.rail.x_m
+    df = p.forces_N(settled.u, gap, settled.active) - p.forces_N(base.u, None, base.active)
     fastener = p.of_kind("fastener")
     force = np.full(x.size, np.nan)
-    force[np.searchsorted(x, p.x_m[fastener])] = p.forces_N(du)[fastener]
-    near = np.clip(np.searchsorted(x, p.x_m[off]), 0, x.size - 1)
-    left = np.clip(near - 1, 0, x.size - 1)
-    near = np.where(np.abs(x[left] - p.x_m[off]) < np.abs(x[near] - p.x_m[off]), left, near)
+    force[np.searchsorted(x, p.x_m[fastener])] = df[fastener]
     separated = np.zeros(x.size, dtype=bool)
-    separated[near] = True
-    return force, separated
+    separated[_nearest(x, p.x_m[base.active & ~settled.active])] = True
+    return {"fastener_force_N": force, "separated": separated,
+            "ca_mortar_N_m": _line_force(p, df, ("ca_mortar",), x),
+            "base_plate_support_N_m": _line_force(p, df, ("plate_girder",) + SOIL_KINDS, x)}
 
 
 def solve_mapping(model: LineModel, settlement: SettlementSpec) -> MappingResult:
@@ -256,15 +282,17 @@ def solve_mapping(model: LineModel, settlement: SettlementSpec) -> MappingResult
     m = model.meshes
     x = m.rail.x_m
     newly_off = base.active & ~settled.active
-    force, separated = _under_rail(model, du, newly_off)
     p = model.pieces
     kinds = {name: int(np.sum(newly_off & p.of_kind(name))) for name in KIND_NAMES
              if np.any(p.compression_only & p.of_kind(name))}
     return MappingResult(
-        x, du[m.rail.dofs[:, 0]], du[m.rail.dofs[:, 1]], m.slab.values(du, x),
-        m.base_plate.values(du, x), m.girder.values(du, x), force, separated, settled.active,
-        kinds, int(np.sum(p.compression_only & ~base.active)),
-        max(base.residual, settled.residual), base.iterations + settled.iterations)
+        rail_x_m=x, rail_m=du[m.rail.dofs[:, 0]], rail_rotation=du[m.rail.dofs[:, 1]],
+        slab_m=m.slab.values(du, x), base_plate_m=m.base_plate.values(du, x),
+        girder_m=m.girder.values(du, x), **_under_rail(model, base, settled, gap),
+        active=settled.active, separated_by_kind=kinds,
+        separated_undisturbed=int(np.sum(p.compression_only & ~base.active)),
+        residual=max(base.residual, settled.residual),
+        iterations=base.iterations + settled.iterations)
 
 
 def mapping_from_scenario(scenario: Scenario) -> dict[str, object]:

@@ -54,6 +54,7 @@ class PieceRows:
     kind: str
     compression_only: bool
     pier: int = 0
+    length_m: NDArray[np.float64] | None = None  # (n,) Gauss weights of a layer; None: discrete
 
 
 @dataclass(frozen=True, slots=True)
@@ -62,7 +63,8 @@ class Pieces:
 
     G : (n, n_dof) compression rows; k_N_m, c_Ns_m, x_m : (n,);
     kind : (n,) index into ``KIND_NAMES``; compression_only : (n,) bool;
-    pier : (n,) pier number 1..N+1 of a bearing, 0 for other pieces.
+    pier : (n,) pier number 1..N+1 of a bearing, 0 for other pieces;
+    length_m : (n,) length a layer piece stands for (its Gauss weight), 0 for discrete springs.
     """
 
     G: sp.csr_array
@@ -72,10 +74,11 @@ class Pieces:
     kind: NDArray[np.int64]
     compression_only: NDArray[np.bool_]
     pier: NDArray[np.int64]
+    length_m: NDArray[np.float64]
 
     def __post_init__(self) -> None:
         n = self.G.shape[0]
-        for name in ("k_N_m", "c_Ns_m", "x_m", "kind", "compression_only", "pier"):
+        for name in ("k_N_m", "c_Ns_m", "x_m", "kind", "compression_only", "pier", "length_m"):
             if getattr(self, name).shape != (n,):
                 raise InvalidModelError(f"pieces.{name} must have shape ({n},)")
         if np.any(self.k_N_m < 0) or np.any(self.c_Ns_m < 0):
@@ -124,10 +127,12 @@ def assemble_pieces(groups: list[PieceRows], n_dof: int) -> Pieces:
     def joined(name: str) -> NDArray:
         return np.concatenate([getattr(g, name) for g in groups])
 
+    lengths = np.concatenate([np.zeros(c) if g.length_m is None else g.length_m
+                              for g, c in zip(groups, counts, strict=True)])
     return Pieces(G, joined("k_N_m"), joined("c_Ns_m"), joined("x_m"),
                   per_piece([KIND_NAMES.index(g.kind) for g in groups]),
                   per_piece([g.compression_only for g in groups]),
-                  per_piece([g.pier for g in groups]))
+                  per_piece([g.pier for g in groups]), lengths)
 
 
 def relative_rows(upper: Side | None, lower: Side | None, x_m: NDArray[np.float64]
@@ -199,9 +204,10 @@ def distributed_layer(upper: Side, lower: Side | None, k_N_m2: float, c_Ns_m2: f
     w = np.concatenate(ws) if ws else np.zeros(0)
     if x.size == 0:
         return PieceRows(np.zeros((0, 1), np.int64), np.zeros((0, 1)), w, w, x, kind,
-                         compression_only)
+                         compression_only, length_m=w)
     dofs, weights = relative_rows(upper, lower, x)
-    return PieceRows(dofs, weights, k_N_m2 * w, c_Ns_m2 * w, x, kind, compression_only)
+    return PieceRows(dofs, weights, k_N_m2 * w, c_Ns_m2 * w, x, kind, compression_only,
+                     length_m=w)
 
 
 def nodal_springs(dofs: NDArray[np.int64], k_N_m: NDArray[np.float64], c_Ns_m: NDArray[np.float64],

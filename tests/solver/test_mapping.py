@@ -206,3 +206,23 @@ def test_a_floating_structure_is_reported_as_singular(model):
     with pytest.raises(SingularSystemError):
         solve_contact(model.K_elements, model.pieces, model.track_gravity_N,
                       active=lonely & ~model.pieces.compression_only)
+
+
+def test_track_weight_stays_carried_through_the_layers(model):
+    """Equilibrium of the track: CA mortar carries rail + slabs, the base plate's support all."""
+    gap = settlement_gaps(model, SettlementSpec(kind="bending", amplitude_mm=20.0))
+    p, m = model.pieces, model.meshes
+    sol = solve_contact(model.K_elements, p, model.track_gravity_N, gap)
+    f = p.forces_N(sol.u, gap, sol.active)
+    weight = [(b.mass_kg_m * b.lengths_m).sum() * 9.81 for b in (m.rail, m.slab, m.base_plate)]
+    assert f[p.of_kind("ca_mortar")].sum() == pytest.approx(weight[0] + weight[1], rel=1e-8)
+    support = p.of_kind("plate_girder", "plate_soil", "plate_bed")
+    assert f[support].sum() == pytest.approx(sum(weight), rel=1e-8)
+    assert np.all(f[p.compression_only] >= -1e-3)  # no tension in a unilateral layer
+
+
+def test_layer_line_forces_are_reported_under_the_rail(bending):
+    q = bending.base_plate_support_N_m
+    assert np.all(np.isfinite(q)) and np.all(np.isfinite(bending.ca_mortar_N_m))
+    assert q.min() > -17.5e3  # a layer can unload only its self-weight share (about 16.5 kN/m)
+    assert q.max() > 5e3  # and the load goes to where contact remains
