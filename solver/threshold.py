@@ -7,7 +7,8 @@ with a coarse scan from ``coarse_step_mm`` up to ``max_amplitude_mm`` (every
 coarse point is run, so a response that becomes safe again is seen and
 flagged), brackets the first failing coarse point with the last safe one below
 it (0 mm when the first point already fails) and bisects the bracket to
-``tolerance_mm``. The reported threshold is the bracket's safe end (at most
+``tolerance_mm``; when no safe amplitude is found, 0 mm itself is run to say whether
+the unsettled line already fails. The reported threshold is the bracket's safe end (at most
 ``tolerance_mm`` below the true first crossing). Every evaluated point is kept.
 
 A search request (:class:`solver.scenario.ThresholdSearchSpec`) spans
@@ -146,7 +147,8 @@ def search_threshold(
     Returns
     -------
     :class:`ThresholdOutcome`. Evaluations: every coarse point, plus
-    ``ceil(log2(bracket / tolerance))`` bisections when one fails.
+    ``ceil(log2(bracket / tolerance))`` bisections when one fails, plus 0 mm when every
+    point fails.
     """
     _check_search(tolerance_mm, max_amplitude_mm, coarse_step_mm)
     coarse = coarse_amplitudes(coarse_step_mm, max_amplitude_mm)
@@ -167,9 +169,18 @@ def search_threshold(
         else:
             hi, governing = mid, ev.governing
     if lo == 0.0:
-        run.warnings.append(f"limits exceeded already at {hi:g} mm (the smallest amplitude run): "
-                            "threshold reported as 0 mm")
+        _check_unsettled(run, hi)
     return _outcome(lo, governing, run, (lo, hi))
+
+
+def _check_unsettled(run: _Recorder, hi: float) -> None:
+    """No safe amplitude was found: run 0 mm once to tell a failing line from a tiny threshold."""
+    ev = run(0.0)
+    if ev.safe:
+        run.warnings.append(f"limits exceeded already at {hi:g} mm: threshold reported as 0 mm")
+    else:
+        run.warnings.append(f"limits exceeded without any settlement (0 mm, governed by "
+                            f"{ev.governing}): the unsettled line fails; threshold 0 mm")
 
 
 def _outcome(threshold: float | None, governing: str | None, run: _Recorder,

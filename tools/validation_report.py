@@ -385,7 +385,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--full", action="store_true", help="run the whole Fig. 11 threshold grid")
     ap.add_argument("--fresh", action="store_true", help="ignore cached results")
-    ap.add_argument("--cache", type=Path, default=ROOT / ".validation_cache")
+    ap.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "ridesafe-validation")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "validation.md")
     ap.add_argument("--coarse", action="store_true",
                     help="coarse mesh and 0.5 ms step: a quick look, not the validation")

@@ -70,11 +70,20 @@ def test_no_crossing_reports_the_bound():
 
 
 def test_failing_already_at_small_amplitude_gives_zero_with_a_warning():
-    out = search_threshold(monotone(0.2))  # the unsettled line itself is at the limit
+    out = search_threshold(monotone(0.2))  # safe only below 0.2 mm
     assert out.threshold_mm == 0.0
     assert out.bracket_mm[1] <= 0.5
-    assert out.n_evaluations == 8 + 5
-    assert any("threshold reported as 0" in w for w in out.warnings)
+    assert out.n_evaluations == 8 + 5 + 1  # and 0 mm itself, which is safe
+    assert out.evaluated[0]["amplitude_mm"] == 0.0 and out.evaluated[0]["safe"]
+    assert any("exceeded already at 0.3125 mm" in w for w in out.warnings)
+
+
+def test_a_line_failing_without_settlement_is_named():
+    def evaluate(a):
+        return Evaluation(safe=False, governing="wheel_load_reduction_rate")
+    out = search_threshold(evaluate)
+    assert out.threshold_mm == 0.0 and out.n_evaluations == 8 + 5 + 1
+    assert any("without any settlement" in w for w in out.warnings)
 
 
 def test_diverged_run_counts_as_unsafe_with_a_warning():
