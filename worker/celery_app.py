@@ -55,7 +55,6 @@ def make_celery(settings: Settings) -> Celery:
         task_soft_time_limit=settings.task_soft_time_limit_s,
         task_time_limit=settings.task_time_limit_s,
         result_expires=settings.result_expires_s,
-        task_track_started=True,
         broker_connection_retry_on_startup=True,
         worker_hijack_root_logger=False,
     )

@@ -119,15 +119,22 @@ def simulate_scenario(scenario: dict[str, Any], progress: Progress) -> dict[str,
 
 
 def _reporter(task: Any, job_id: str, *, write: bool = True) -> ProgressReporter:
+    """Progress to the job record; on Redis also to the Celery task state (for flower).
+
+    The file result backend has no expiry sweep, so the embedded default keeps
+    progress in the job record only.
+    """
     def on_progress(fraction: float) -> None:
         if task.request.id:
             task.update_state(state="PROGRESS", meta={"job_id": job_id, "progress": fraction})
 
-    return ProgressReporter(job_store(), job_id, get_settings().progress_interval_s,
-                            write=write, on_progress=on_progress)
+    settings = get_settings()
+    return ProgressReporter(job_store(), job_id, settings.progress_interval_s, write=write,
+                            on_progress=on_progress if settings.redis_url else None)
 
 
-@celery_app.task(name="ridesafe.simulate", bind=True)
+# Job tasks keep their results in the job store, not in the Celery result backend.
+@celery_app.task(name="ridesafe.simulate", bind=True, ignore_result=True)
 def simulate_task(self: Any, job_id: str, scenario: dict[str, Any]) -> str:
     return run_job(job_store(), job_id, lambda p: simulate_scenario(scenario, p),
                    _reporter(self, job_id))
@@ -201,7 +208,7 @@ def run_search_unit(store: JobStore, job_id: str, index: int, unit: dict[str, An
     return "combined" if finish_run(store, job_id, index, row, spec) else "stored"
 
 
-@celery_app.task(name="ridesafe.threshold_search")
+@celery_app.task(name="ridesafe.threshold_search", ignore_result=True)
 def threshold_search_task(job_id: str, spec: dict[str, Any]) -> int:
     """Plan the search and fan its runs out as a group; returns the number of runs."""
     units = plan_search(job_store(), job_id, spec)
@@ -210,7 +217,7 @@ def threshold_search_task(job_id: str, spec: dict[str, Any]) -> int:
     return len(units)
 
 
-@celery_app.task(name="ridesafe.threshold_unit", bind=True)
+@celery_app.task(name="ridesafe.threshold_unit", bind=True, ignore_result=True)
 def threshold_unit_task(self: Any, job_id: str, index: int, unit: dict[str, Any],
                         spec: dict[str, Any]) -> str:
     return run_search_unit(job_store(), job_id, index, unit, spec,
