@@ -153,6 +153,11 @@ class LineModel:
         return RailLine(self.meshes.rail.x_m, self.meshes.rail.dofs)
 
     @property
+    def rail_x_extent_m(self) -> tuple[float, float]:
+        """(first, last) rail node position; the track may overrun the requested extension."""
+        return float(self.meshes.rail.x_m[0]), float(self.meshes.rail.x_m[-1])
+
+    @property
     def girder_midspan_dofs(self) -> NDArray[np.int64]:
         """(n_spans,) w DOF at each girder's mid-span node."""
         g = self.meshes.girder

@@ -41,6 +41,7 @@ def test_default_size_and_structure_outputs(model):
     assert 8_000 <= s.n_dof <= 20_000
     assert s.girder_midspan_dofs.size == 5
     assert s.rail.x_min_m <= -29.0 and s.rail.x_max_m >= 279.0
+    assert model.rail_x_extent_m == (s.rail.x_min_m, s.rail.x_max_m)
     assert s.soil_surface_dofs.size == s.soil_surface_x_m.size
 
 
