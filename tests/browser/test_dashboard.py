@@ -79,6 +79,11 @@ def test_bad_values_show_the_api_field_errors(dashboard):
     page.fill("[data-field='line.bridge.spans']", "0")
     page.select_option("[data-field='settlement.kind']", "pier")
     page.fill("[data-field='settlement.pier']", "6")  # amplitude left empty: required for a pier
+    page.click(".vehicle-params summary")
+    mass = "[data-field='vehicle.params.carbody_mass_kg']"
+    page.select_option("#f-vehicle-preset", "CRH380A")
+    assert float(page.get_attribute(mass, "placeholder")) > 1e4  # the preset's value, kg
+    page.fill(mass, "-1")
     page.click("#submit")
 
     def error_next_to(path: str) -> str:
@@ -89,6 +94,7 @@ def test_bad_values_show_the_api_field_errors(dashboard):
     assert "greater than or equal to 1" in error_next_to("speed_kmh")
     assert "greater than or equal to 1" in error_next_to("line.bridge.spans")
     assert "required" in error_next_to("settlement.amplitude_mm")
+    assert "greater than or equal to 0" in error_next_to("vehicle.params.carbody_mass_kg")
     assert page.get_attribute("[data-field='speed_kmh']", "aria-invalid") == "true"
     assert page.locator("#job-list li.job").count() == 0  # nothing was submitted
     dashboard.shot("04-field-errors")
@@ -149,8 +155,10 @@ def test_page_helpers(dashboard):
         rate: r.indexValue({wheel_load_reduction_rate_max: 0.2}, 'wheel_load_reduction_rate'),
         bandLow: r.energyBand(f20, low),
         bandFlat: r.energyBand(f20, flat),
-        units: ['x_front_m', 'carbody_acc_ms2', 'rail_mm', 'fastener_force_N', 'f_hz']
+        units: ['x_front_m', 'carbody_acc_ms2', 'rail_mm', 'fastener_force_N', 'f_hz',
+                'primary_stiffness_N_m', 'primary_damping_Ns_m', 'carbody_pitch_inertia_kgm2']
                  .map(p.unitOf),
+        label: p.labelOf('primary_stiffness_N_m'),
         marks: r.lineMarks({line: {bridge: {spans: 5, span_length_m: 32},
                                    transition: {length_m: 20}}})
                 .annotations.map(a => [a.x, a.text]),
@@ -165,6 +173,7 @@ def test_page_helpers(dashboard):
     assert out["rate"] == ["wheel_load_reduction_rate_max", 0.2]
     assert out["bandLow"] == 8  # energy below 2 Hz; at least 8 rows stay in view
     assert out["bandFlat"] is None  # spread over the band: show all
-    assert out["units"] == ["m", "m/s²", "mm", "N", "Hz"]
+    assert out["units"] == ["m", "m/s²", "mm", "N", "Hz", "N/m", "N·s/m", "kg·m²"]
+    assert out["label"] == "primary stiffness"
     assert out["marks"] == [[0, "P1"], [32, "P2"], [64, "P3"], [96, "P4"], [128, "P5"],
                             [160, "abutment"], [180, "transition end"]]

@@ -16,6 +16,7 @@ export class JobList {
     this.onProgress = onProgress;
     this.pollMs = pollMs;
     this.selected = null;
+    this.items = new Map(); // job id -> its <li>
     this.jobs = this.restore();
     this.render();
     this.timer = null;
@@ -102,50 +103,81 @@ export class JobList {
     this.render();
   }
 
-  item(job) {
+  /** The list item of a job, made once; update() keeps it current. */
+  create(job) {
     const li = document.createElement("li");
-    li.className = "job" + (job.id === this.selected ? " selected" : "");
+    li.className = "job";
     li.dataset.id = job.id;
-    li.dataset.status = job.status;
-    const pct = Math.round(100 * Math.min(1, Math.max(0, Number(job.progress) || 0)));
     li.innerHTML = `
       <span class="label"></span>
-      <div class="bar" role="progressbar" aria-valuemin="0" aria-valuemax="100" aria-valuenow="${pct}"><span style="width:${pct}%"></span></div>
+      <div class="bar" role="progressbar" aria-valuemin="0" aria-valuemax="100"><span></span></div>
       <div class="buttons"></div>
       <span class="meta"></span>
-      <span class="state">${job.status} · ${pct} %</span>`;
-    li.querySelector(".label").textContent = job.label;
-    li.querySelector(".meta").textContent = `${KIND_LABEL[job.kind]} · ${String(job.id).slice(0, 8)}` + (job.note ? ` · ${job.note}` : "");
-    const buttons = li.querySelector(".buttons");
-    if (job.status === "succeeded" || (job.partial && job.partial.rows?.length && job.status === "running")) {
-      const open = document.createElement("button");
-      open.type = "button";
-      open.className = "small open";
-      open.textContent = job.status === "succeeded" ? "Open" : "Partial";
-      open.addEventListener("click", (e) => { e.stopPropagation(); this.onOpen(job); });
-      buttons.append(open);
-    }
-    if (ACTIVE.has(job.status) && job.kind !== "mapping") {
-      const cancel = document.createElement("button");
-      cancel.type = "button";
-      cancel.className = "small cancel";
-      cancel.textContent = "Cancel";
-      cancel.addEventListener("click", (e) => { e.stopPropagation(); this.cancel(job); });
-      buttons.append(cancel);
-    }
-    if (job.error) {
-      const err = document.createElement("span");
-      err.className = "error";
-      const e = job.error;
-      err.textContent = typeof e === "object" ? `${e.code ? e.code + ": " : ""}${e.message || JSON.stringify(e)}` : String(e);
-      li.append(err);
-    }
-    li.addEventListener("click", () => job.status === "succeeded" && this.onOpen(job));
+      <span class="state"></span>
+      <span class="error" hidden></span>`;
+    li.addEventListener("click", () => {
+      const j = this.get(li.dataset.id);
+      if (j && j.status === "succeeded") this.onOpen(j);
+    });
     return li;
   }
 
+  button(cls, text, action) {
+    const b = document.createElement("button");
+    Object.assign(b, { type: "button", className: `small ${cls}`, textContent: text });
+    b.addEventListener("click", (e) => {
+      e.stopPropagation();
+      action();
+    });
+    return b;
+  }
+
+  update(li, job) {
+    const pct = Math.round(100 * Math.min(1, Math.max(0, Number(job.progress) || 0)));
+    li.classList.toggle("selected", job.id === this.selected);
+    li.dataset.status = job.status;
+    li.querySelector(".label").textContent = job.label;
+    const bar = li.querySelector(".bar");
+    bar.setAttribute("aria-valuenow", String(pct));
+    bar.firstElementChild.style.width = `${pct}%`;
+    li.querySelector(".state").textContent = `${job.status} · ${pct} %`;
+    li.querySelector(".meta").textContent =
+      `${KIND_LABEL[job.kind]} · ${String(job.id).slice(0, 8)}` + (job.note ? ` · ${job.note}` : "");
+    const partial = job.status === "running" && job.partial?.rows?.length > 0;
+    const open = job.status === "succeeded" ? "Open" : partial ? "Partial" : "";
+    const cancel = ACTIVE.has(job.status) && job.kind !== "mapping";
+    const key = `${open}|${cancel}`;
+    if (li.dataset.buttons !== key) { // rebuilt only when they change, so a click is never lost
+      li.dataset.buttons = key;
+      const buttons = [];
+      if (open) buttons.push(this.button("open", open, () => this.onOpen(this.get(job.id))));
+      if (cancel) buttons.push(this.button("cancel", "Cancel", () => this.cancel(this.get(job.id))));
+      li.querySelector(".buttons").replaceChildren(...buttons);
+    }
+    const err = li.querySelector(".error");
+    const e = job.error;
+    err.hidden = !e;
+    err.textContent = !e ? "" : typeof e === "object"
+      ? `${e.code ? e.code + ": " : ""}${e.message || JSON.stringify(e)}` : String(e);
+  }
+
   render() {
-    this.listEl.replaceChildren(...this.jobs.map((j) => this.item(j)));
+    const keep = new Set(this.jobs.map((j) => j.id));
+    for (const [id, li] of this.items) {
+      if (!keep.has(id)) {
+        li.remove();
+        this.items.delete(id);
+      }
+    }
+    let prev = null;
+    for (const job of this.jobs) {
+      let li = this.items.get(job.id);
+      if (!li) this.items.set(job.id, (li = this.create(job)));
+      this.update(li, job);
+      const at = prev ? prev.nextSibling : this.listEl.firstChild;
+      if (at !== li) this.listEl.insertBefore(li, at);
+      prev = li;
+    }
     this.emptyEl.hidden = this.jobs.length > 0;
   }
 }

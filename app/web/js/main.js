@@ -2,15 +2,15 @@
 
 import { ApiError, api, getApiKey, setApiKey } from "./api.js";
 import { download, resultCsv } from "./csv.js";
-import { ScenarioForm, clone } from "./form.js";
+import { ScenarioForm, clone, getPath } from "./form.js";
 import { JobList } from "./jobs.js";
-import { purgePlots } from "./plots.js";
+import { labelOf, purgePlots, unitOf } from "./plots.js";
 import { renderMapping, renderSimulation, renderThreshold } from "./results.js";
 
 const $ = (sel) => document.querySelector(sel);
 const SUBMIT_TEXT = { simulation: "Run simulation", threshold: "Start threshold search", mapping: "Compute mapping" };
 
-const state = { examples: [], current: null, results: new Map() };
+const state = { examples: [], presets: {}, current: null, results: new Map() };
 
 // ---- examples and presets -----------------------------------------------------------
 
@@ -51,11 +51,13 @@ async function loadCatalogue() {
   presetSel.replaceChildren(new Option("default", ""));
   try {
     const presets = await api.presets();
+    state.presets = presets && !Array.isArray(presets) ? presets : {};
     for (const name of presetNames(presets)) {
       const opt = new Option(name, name);
-      if (presets[name] && presets[name].source) opt.title = presets[name].source;
+      if (state.presets[name]?.source) opt.title = state.presets[name].source;
       presetSel.append(opt);
     }
+    buildVehicleParams();
   } catch (err) {
     if (needsKey(err)) return;
     showFormError(`vehicle presets: ${err.message}`);
@@ -79,6 +81,42 @@ function chooseExample(name) {
   const body = ex ? clone(ex.body) : {};
   setMode(ex ? ex.mode : form.mode, false);
   form.load(body, form.mode);
+  presetPlaceholders();
+}
+
+/**
+ * One input per numeric parameter of the presets (vehicle.params.<name>), its placeholder
+ * the selected preset's value; a filled input overrides that parameter.
+ */
+function buildVehicleParams() {
+  const box = $("#vehicle-params");
+  const names = [...new Set(Object.values(state.presets).flatMap((p) =>
+    Object.keys(p).filter((k) => typeof p[k] === "number")))];
+  box.replaceChildren(...names.map((name) => {
+    const input = document.createElement("input");
+    Object.assign(input, { type: "number", step: "any" });
+    input.dataset.field = `vehicle.params.${name}`;
+    const label = document.createElement("label");
+    const unit = unitOf(name);
+    label.append(labelOf(name), " ");
+    if (unit) label.append(Object.assign(document.createElement("span"), { className: "unit", textContent: unit }));
+    label.append(input);
+    return label;
+  }));
+  for (const input of box.querySelectorAll("input")) {
+    const v = getPath(form.scenarioBase, input.dataset.field);
+    if (v !== undefined) input.value = v;
+  }
+  presetPlaceholders();
+}
+
+function presetPlaceholders() {
+  const name = $("#f-vehicle-preset").value;
+  const preset = state.presets[name] || {};
+  for (const input of document.querySelectorAll("#vehicle-params input")) {
+    const v = preset[input.dataset.field.split(".").at(-1)];
+    input.placeholder = name ? (v === undefined ? "" : String(v)) : "default preset";
+  }
 }
 
 // ---- form ---------------------------------------------------------------------------
@@ -117,6 +155,7 @@ function applyJson() {
     const body = JSON.parse($("#json-text").value);
     form.load(body, body.base || body.speeds_kmh ? "threshold" : form.mode === "threshold" ? "simulation" : form.mode);
     setMode(form.mode, false);
+    presetPlaceholders();
   } catch (err) {
     $("#json-error").textContent = `not valid JSON: ${err.message}`;
   }
@@ -247,6 +286,7 @@ for (const tab of document.querySelectorAll(".tab")) tab.addEventListener("click
 $("#scenario-form").addEventListener("submit", submit);
 $("#reset").addEventListener("click", () => { $("#example-select").value = ""; chooseExample(""); });
 $("#example-select").addEventListener("change", (e) => chooseExample(e.target.value));
+$("#f-vehicle-preset").addEventListener("change", presetPlaceholders);
 $("#json-apply").addEventListener("click", applyJson);
 $("#jobs-clear").addEventListener("click", () => jobs.clearFinished());
 $("#axis-select").addEventListener("change", () => state.current && renderCurrent());

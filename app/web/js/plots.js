@@ -12,21 +12,22 @@ const COLORS = ["#1f5f99", "#d1495b", "#2e933c", "#edae49", "#6c4f99", "#00798c"
 
 export const color = (i) => COLORS[i % COLORS.length];
 
+// Unit suffixes of contract names, longest first ("_N_m" before "_m").
+const SUFFIXES = [
+  ["_Ns_m", "N·s/m"], ["_N_m", "N/m"], ["_kg_m", "kg/m"], ["_kgm2", "kg·m²"], ["_Nm2", "N·m²"],
+  ["_kmh", "km/h"], ["_ms2", "m/s²"], ["_kN", "kN"], ["_mm", "mm"], ["_hz", "Hz"], ["_Hz", "Hz"],
+  ["_kg", "kg"], ["_Pa", "Pa"], ["_N", "N"], ["_m", "m"], ["_s", "s"],
+];
+
+const suffixOf = (name) => SUFFIXES.find(([suffix]) => name.endsWith(suffix)) || ["", ""];
+
 /** Unit of a contract name from its suffix (SPEC: names that cross a boundary carry units). */
-export function unitOf(name) {
-  const table = [
-    ["_kN", "kN"], ["_N", "N"], ["_mm", "mm"], ["_ms2", "m/s²"], ["_kmh", "km/h"], ["_hz", "Hz"],
-    ["_m", "m"], ["_s", "s"],
-  ];
-  for (const [suffix, unit] of table) if (name.endsWith(suffix)) return unit;
-  return "";
-}
+export const unitOf = (name) => suffixOf(name)[1];
 
 /** A readable label from a contract name: "carbody_acc_max_ms2" -> "carbody acc max". */
 export function labelOf(name) {
-  const unit = unitOf(name);
-  const bare = unit ? name.slice(0, name.lastIndexOf("_")) : name;
-  return bare.replaceAll("_", " ");
+  const [suffix] = suffixOf(name);
+  return name.slice(0, name.length - suffix.length).replaceAll("_", " ");
 }
 
 export const axisTitle = (label, unit) => (unit ? `${label} (${unit})` : label);

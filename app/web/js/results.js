@@ -47,7 +47,7 @@ function table(headers, rows, id) {
 export function indexValue(summary, key) {
   if (isNum(summary[key])) return [key, summary[key]];
   const unit = unitOf(key);
-  const stem = unit ? key.slice(0, key.lastIndexOf("_")) : key;
+  const stem = key.slice(0, labelOf(key).length); // the name without its unit suffix
   const found = Object.keys(summary).filter((k) => k.startsWith(stem) && unitOf(k) === unit && isNum(summary[k]));
   found.sort((a, b) => Number(b.includes("_max")) - Number(a.includes("_max")));
   return found.length ? [found[0], summary[found[0]]] : [key, undefined];
