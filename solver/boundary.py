@@ -49,7 +49,7 @@ def _edge(soil: SoilMesh, rows: NDArray[np.int64], cols: NDArray[np.int64],
 
 def viscoelastic_boundary(soil: SoilMesh, track: TrackParameters,
                           distance_m: float | None = None) -> list[PieceRows]:
-    """Boundary pieces on the left, right and bottom edges of ``soil``."""
+    """Boundary pieces of ``soil``: six groups, (normal, tangential) of left, right, bottom."""
     nz, nx = soil.shape
     r = float(soil.z_nodes_m[-1]) if distance_m is None else distance_m
     z_rows = np.arange(nz + 1)
