@@ -9,14 +9,16 @@ from __future__ import annotations
 
 import time
 import uuid
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import HTTPException, Request, Response, status
+from fastapi import APIRouter, HTTPException, Query, Request, Response, status
 
+from app.api.deps import OwnerDep, StoreDep
 from app.jobs import ACTIVE, JobStore, Record
 from app.queue import QueueUnavailable, TaskQueue
 from worker.schemas import JobAccepted, JobLinks, JobStatus
 
+TimeHistories = Annotated[bool, Query(description="false leaves out time_histories")]
 COLLECTION = {"simulation": "simulations", "threshold_search": "threshold-searches"}
 
 
@@ -88,3 +90,26 @@ def result(store: JobStore, record: Record, include_time_histories: bool) -> dic
     if not include_time_histories:
         data.pop("time_histories", None)
     return data
+
+
+
+def add_job_routes(router: APIRouter, kind: str) -> None:
+    """Status, result and cancel routes of one job collection (``kind``) on ``router``."""
+
+    @router.get("/{job_id}", response_model=JobStatus, name=f"get_{kind}")
+    def get_job(job_id: str, request: Request, store: StoreDep, owner: OwnerDep) -> JobStatus:
+        """Status (queued | running | succeeded | failed | cancelled), progress 0..1, error."""
+        return status_view(request, store, owned(store, job_id, kind, owner))
+
+    @router.get("/{job_id}/result", name=f"get_{kind}_result")
+    def get_result(job_id: str, store: StoreDep, owner: OwnerDep,
+                   include_time_histories: TimeHistories = True,
+                   time_histories: TimeHistories = True) -> dict[str, Any]:
+        """The result JSON (409 until the job has succeeded)."""
+        record = owned(store, job_id, kind, owner)
+        return result(store, record, include_time_histories and time_histories)
+
+    @router.delete("/{job_id}", response_model=JobStatus, name=f"cancel_{kind}")
+    def cancel_job(job_id: str, request: Request, store: StoreDep, owner: OwnerDep) -> JobStatus:
+        """Cancel a queued or running job (a finished one is returned unchanged)."""
+        return status_view(request, store, cancel(store, owned(store, job_id, kind, owner)))
