@@ -84,7 +84,8 @@ class ContactPath:
 
     def compression(self, step: int, u: NDArray[np.float64]) -> NDArray[np.float64]:
         """(m,) compression dz at time level ``step`` for global state u, m."""
-        return np.einsum("ij,ij->i", self.coeff[step], u[self.dofs[step]]) - self.irregularity_m[step]
+        c_u = np.einsum("ij,ij->i", self.coeff[step], u[self.dofs[step]])
+        return c_u - self.irregularity_m[step]
 
     def rail_displacement(self, step: int, u: NDArray[np.float64]) -> NDArray[np.float64]:
         """(m,) rail displacement under each wheel (Hermite interpolation), m."""

@@ -296,7 +296,8 @@ def check_state(values: NDArray[np.float64], t: float, step: int) -> None:
     if peak <= RUNAWAY_M:
         return
     if not np.isfinite(peak):
-        raise DivergenceError(f"non-finite state at t = {t:.6f} s (step {step})", time_s=t, step=step)
+        raise DivergenceError(f"non-finite state at t = {t:.6f} s (step {step})",
+                              time_s=t, step=step)
     raise DivergenceError(f"runaway displacement above {RUNAWAY_M} m at t = {t:.6f} s "
                           f"(step {step})", time_s=t, step=step)
 
@@ -320,7 +321,8 @@ class Recorder:
         self.pa = np.zeros((n_t, rec.probe_dofs.size))
         self.every_field = max(rec.field_every, 1)
         self.field_steps = np.arange(0, n_t, self.every_field)
-        self.fu = np.zeros((self.field_steps.size if rec.field_dofs.size else 0, rec.field_dofs.size))
+        n_field = self.field_steps.size if rec.field_dofs.size else 0
+        self.fu = np.zeros((n_field, rec.field_dofs.size))
         self.peak = np.zeros(rec.peak_dofs.size)
         self.every = max(1, -(-n_steps // 95))
         self.started = time.perf_counter()
@@ -335,7 +337,8 @@ class Recorder:
             np.maximum(self.peak, np.abs(u[self.rec.peak_dofs]), out=self.peak)
         if self.fu.shape[0] and step % self.every_field == 0:
             self.fu[step // self.every_field] = u[self.rec.field_dofs]
-        if self.progress is not None and step > 0 and (step % self.every == 0 or step == self.n_steps):
+        report = step % self.every == 0 or step == self.n_steps
+        if self.progress is not None and step > 0 and report:
             self.progress(step / self.n_steps)
 
     def history(self, u: NDArray, v: NDArray, counters: dict[str, float | str]) -> History:
@@ -425,7 +428,8 @@ class StepBase:
             self.run.forces.add_to(step, r)
         return r
 
-    def update(self, u_new: NDArray, u: NDArray, v: NDArray, acc: NDArray) -> tuple[NDArray, NDArray]:
+    def update(self, u_new: NDArray, u: NDArray, v: NDArray, acc: NDArray
+               ) -> tuple[NDArray, NDArray]:
         """Velocity and acceleration at the new time level (new arrays; inputs untouched)."""
         a = self.a
         acc_new = np.subtract(u_new, u)

@@ -40,7 +40,8 @@ def _china_hsr(f: NDArray[np.float64]) -> NDArray[np.float64]:
 def _german(av: float) -> Callable[[NDArray[np.float64]], NDArray[np.float64]]:
     def density(f: NDArray[np.float64]) -> NDArray[np.float64]:
         om = 2.0 * np.pi * f
-        s_om = av * _GERMAN_OMEGA_C**2 / ((om**2 + _GERMAN_OMEGA_R**2) * (om**2 + _GERMAN_OMEGA_C**2))
+        wc2, wr2 = _GERMAN_OMEGA_C**2, _GERMAN_OMEGA_R**2
+        s_om = av * wc2 / ((om**2 + wr2) * (om**2 + wc2))
         return 2.0 * np.pi * s_om  # per rad/m -> per cycle/m
     return density
 

@@ -188,7 +188,8 @@ def run_dynamics(model: CoupledModel, profile: Profile, geometry: RunGeometry, *
     field_every : record the rail displacement at every rail node every so many steps (0: off).
     """
     if newmark not in NEWMARK:
-        raise InvalidModelError(f"solver.newmark: one of {', '.join(NEWMARK)}", field="solver.newmark")
+        raise InvalidModelError(f"solver.newmark: one of {', '.join(NEWMARK)}",
+                                field="solver.newmark")
     if max_steps is not None and geometry.n_steps > max_steps:
         raise ResourceLimitError(f"{geometry.n_steps} steps exceed the limit of {max_steps}",
                                  field="solver.max_steps")

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from solver.errors import InvalidModelError
 from solver.scenario import VehicleSpec
 
-GRAVITY_M_S2 = 9.81  # assumption: standard gravity as used for the 61.7 kN static wheel load (REFERENCE 1)
+GRAVITY_M_S2 = 9.81  # assumption: standard gravity, as in the 61.7 kN of REFERENCE 1
 DOFS_PER_CAR = 10
 WHEELS_PER_CAR = 4
 
@@ -133,7 +133,8 @@ def resolve_vehicle(spec: VehicleSpec) -> VehicleParameters:
     """
     for key, value in spec.params.items():
         if key not in _NUMERIC_FIELDS:
-            raise InvalidModelError(f"vehicle.{key}: unknown vehicle parameter", field=f"vehicle.{key}")
+            raise InvalidModelError(f"vehicle.{key}: unknown vehicle parameter",
+                                    field=f"vehicle.{key}")
         if not np.isfinite(value) or value <= 0:
             raise InvalidModelError(f"vehicle.{key}: must be positive", field=f"vehicle.{key}")
     if spec.preset is None:

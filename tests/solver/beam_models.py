@@ -1,4 +1,4 @@
-"""Small structures with closed forms, built from the Hermite beam element, for the dynamics tests."""
+"""Small structures with closed forms, from the Hermite beam element, for the dynamics tests."""
 
 from __future__ import annotations
 
@@ -38,8 +38,10 @@ def beam_on_foundation(x_m: np.ndarray, EI: float, mass_kg_m: float, k_N_m2: flo
         ends[[0, 2 * (n - 1)]] = end_springs_N_m
         K = sp.csr_array(K + sp.diags_array(ends))
     rail = RailLine(np.asarray(x_m, dtype=float), np.arange(2 * n).reshape(n, 2))
-    mid = np.array([2 * int(np.argmin(np.abs(x_m - 0.5 * (x_m[0] + x_m[-1]))))]) if midspan else None
-    kwargs = {"girder_midspan_dofs": mid} if midspan else {}
+    kwargs = {}
+    if midspan:
+        middle = int(np.argmin(np.abs(x_m - 0.5 * (x_m[0] + x_m[-1]))))
+        kwargs = {"girder_midspan_dofs": np.array([2 * middle])}
     return Structure(M, C, K, rail, **kwargs)
 
 

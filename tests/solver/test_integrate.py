@@ -105,7 +105,8 @@ def test_banded_and_superlu_factors_solve_alike():
     for method in ("banded", "splu"):
         factor = Factor(A, method)
         assert factor.method == method
-        np.testing.assert_allclose(factor.solve(b), exact, rtol=1e-10, atol=1e-14 * np.abs(exact).max())
+        np.testing.assert_allclose(factor.solve(b), exact, rtol=1e-10,
+                                   atol=1e-14 * np.abs(exact).max())
     assert Factor(A, "banded").bandwidth == 3  # a beam: RCM keeps the band at 2 nodes
 
 
@@ -114,10 +115,11 @@ def _wheel_on_rail(irregularity: np.ndarray) -> RunInput:
     x = np.linspace(0.0, 20.0, 65)
     beam = beam_on_foundation(x, RAIL_EI_NM2, RAIL_MASS_KG_M, k_N_m2=5e7, c_Ns_m2=1e5)
     n = beam.n_dof + 1
-    grow = sp.block_diag([beam.M, sp.csr_array([[1000.0]])], format="csr")
-    system = LinearSystem(sp.csr_array(grow), sp.csr_array(sp.block_diag([beam.C, sp.csr_array((1, 1))])),
-                          sp.csr_array(sp.block_diag([beam.K, sp.csr_array((1, 1))])),
-                          np.r_[np.zeros(n - 1), 1000.0 * 9.81])
+    def with_wheel(A, value):
+        return sp.csr_array(sp.block_diag([A, sp.csr_array([[value]])], format="csr"))
+
+    system = LinearSystem(with_wheel(beam.M, 1000.0), with_wheel(beam.C, 0.0),
+                          with_wheel(beam.K, 0.0), np.r_[np.zeros(n - 1), 1000.0 * 9.81])
     n_steps = irregularity.size - 1
     xw = (5.0 + 50.0 * 1e-4 * np.arange(n_steps + 1))[:, None]
     path = contact_path(beam.rail, xw, np.array([n - 1]), irregularity[:, None], 5.18e-8)

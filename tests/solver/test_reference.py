@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from beam_models import RAIL_EI_NM2, RAIL_MASS_KG_M, beam_on_foundation
 
 from solver.contact import hertz_force

@@ -93,7 +93,7 @@ def test_bad_vehicle_names_its_field(spec, field):
 
 
 def carbody_frf_amplitude(train, wavelength: float, speed: float, amp: float) -> np.ndarray:
-    """Steady-state car-body acceleration amplitudes (centre, front, rear bogie), wheels on the profile."""
+    """Steady car-body acceleration amplitudes (centre, front, rear bogie), wheels on profile."""
     om = 2 * np.pi * speed / wavelength
     w = train.wheel_dofs
     f = np.setdiff1d(np.arange(train.n_dof), w)
