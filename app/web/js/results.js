@@ -157,7 +157,9 @@ export function lineMarks(scenario, within = [-Infinity, Infinity]) {
     annotations.push({ x, y: 1, xref: "x", yref: "paper", text, showarrow: false, yanchor: "bottom", yshift,
       font: { size: 9, color: "#6b7884" } });
   });
-  return { shapes, annotations };
+  // the legend moves up, clear of the labels
+  const legend = { orientation: "h", x: 0, y: 1.09, yanchor: "bottom", font: { size: 11 } };
+  return marks.length ? { shapes, annotations, legend } : {};
 }
 
 // ---- time histories ----------------------------------------------------------------
