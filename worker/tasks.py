@@ -1,8 +1,8 @@
 """Celery tasks: thin adapters from a job to a solver call.
 
 Each task converts its JSON payload with the solver's strict reader, calls
-one solver entry point, reports throttled progress to the job record (and
-the Celery task state), and stores the result. A :class:`SimulationError`
+one solver entry point, reports throttled progress to the job record (and,
+on Redis, the Celery task state), and stores the result. A :class:`SimulationError`
 becomes a structured failed job ``{code, message, field}`` and is not
 retried; any other exception is recorded and raised again (it is a bug). A
 worker that dies mid-task leaves the message unacknowledged (``acks_late``),
@@ -212,7 +212,7 @@ def run_search_unit(store: JobStore, job_id: str, index: int, unit: dict[str, An
 def threshold_search_task(job_id: str, spec: dict[str, Any]) -> int:
     """Plan the search and fan its runs out as a group; returns the number of runs."""
     units = plan_search(job_store(), job_id, spec)
-    if units:
+    if units and job_store().claim(job_id, "fan-out"):  # a redelivered plan sends no second group
         group(threshold_unit_task.s(job_id, i, unit, spec) for i, unit in enumerate(units)).delay()
     return len(units)
 

@@ -62,6 +62,8 @@ def status_view(request: Request, store: JobStore, record: Record) -> JobStatus:
     if record["kind"] == "threshold_search":
         rows = store.units(record["id"])
         view.runs_done = len(rows)
+        if view.runs_planned and view.status != "succeeded":  # runs may end in any order
+            view.progress = len(rows) / view.runs_planned
         view.partial = {"rows": [partial_row(rows[i]) for i in sorted(rows)]}
     return view
 

@@ -153,7 +153,7 @@ def test_threshold_search_status_shows_partial_rows(client, queue, store):
                                "threshold_mm": 12.5, "governing": "wheel_load_reduction_rate",
                                "evaluated": [], "warnings": [], "bracket_mm": [12.5, 13.0]})
     status = client.get(f"/v1/threshold-searches/{job_id}").json()
-    assert (status["runs_planned"], status["runs_done"]) == (2, 1)
+    assert (status["runs_planned"], status["runs_done"], status["progress"]) == (2, 1, 0.5)
     assert status["partial"]["rows"] == [{**key, "threshold_mm": 12.5, "realization": 0,
                                           "governing": "wheel_load_reduction_rate",
                                           "evaluated": [], "warnings": []}]
