@@ -276,6 +276,10 @@ class RideSafeClient:
         """``GET /v1/examples``: the seed's studies as ready scenarios."""
         return self._json("GET", "/v1/examples")
 
+    def example(self, name: str) -> dict[str, Any]:
+        """``GET /v1/examples/{name}``: ``{name, body}``; submit ``body`` as it is."""
+        return self._json("GET", f"/v1/examples/{name}")
+
     # -- jobs ---------------------------------------------------------------
     def _submit(self, collection: str, body: Mapping[str, Any]) -> str:
         job = self._json("POST", f"/v1/{collection}", json=dict(body))

@@ -175,6 +175,17 @@ def test_429_honours_retry_after_seconds():
     assert slept == [3.0]
 
 
+def test_retry_after_as_a_past_http_date_means_no_wait():
+    script = Script(
+        ("GET", "/v1/examples/seed", ok({"detail": "busy"}, 503,
+                                        {"Retry-After": "Wed, 21 Oct 2015 07:28:00 GMT"})),
+        ("GET", "/v1/examples/seed", ok({"name": "seed", "body": {"speed_kmh": 300}})),
+    )
+    c, slept = client(script)
+    assert c.example("seed")["body"] == {"speed_kmh": 300}
+    assert slept == [0.0]
+
+
 def test_post_is_not_retried_on_502_so_nothing_is_submitted_twice():
     c, slept = client(Script(("POST", "/v1/simulations", ok({"detail": "bad gw"}, 502))))
     with pytest.raises(ServerError):
