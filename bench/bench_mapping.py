@@ -34,7 +34,9 @@ def main() -> None:
     args = parser.parse_args()
     t_build, model = best_of(args.repeat, lambda: build_line_model(LineSpec(), SolverSpec()))
     K = sp.csc_array(model.stiffness())
-    t_factor, _ = best_of(args.repeat, lambda: spla.splu(K))
+    t_factor, _ = best_of(args.repeat, lambda: spla.splu(K, permc_spec="MMD_AT_PLUS_A",
+                                                         diag_pivot_thresh=0.0,
+                                                         options={"SymmetricMode": True}))
     cases = {"pier 3, 5 mm": SettlementSpec(kind="pier", pier=3, amplitude_mm=5.0),
              "bending, 20 mm": SettlementSpec(kind="bending", amplitude_mm=20.0)}
     print(f"DOFs {model.n_dof}, pieces {model.pieces.n}")
