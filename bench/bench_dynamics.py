@@ -76,6 +76,7 @@ def main() -> None:
     result = run_dynamics(model, setup.profile, geometry, factor=factor)
     wall = float(result.history.counters["wall_s"])
     per_step = wall / steps
+    in_run = float(result.history.counters["solve_s"]) / steps  # the same solves, same load
 
     window = replace(geometry, distance_m=args.window * geometry.speed_ms * geometry.dt_s)
     window = RunGeometry(geometry.x_front_start_m + 120.0 * geometry.direction,
@@ -91,6 +92,7 @@ def main() -> None:
         "dof_steps_per_s": n * steps / wall, "per_step_s": per_step,
         "factorization": factor.method, "bandwidth": factor.bandwidth,
         "bare_solve_pair_s": bare, "per_step_over_solve_pair": per_step / bare,
+        "solve_pair_in_run_s": in_run, "per_step_over_solve_pair_in_run": per_step / in_run,
         "newton_iterations_per_step": result.history.counters["newton_iterations"] / steps,
         "column_solves": result.history.counters["column_solves"],
         "reference_per_step_s": ref_step, "fast_per_step_window_s": fast_step,
@@ -108,7 +110,8 @@ def main() -> None:
     print(f"passage: {wall:.1f} s wall (+ {setup_s:.1f} s model, mapping), "
           f"{1e3 * per_step:.3f} ms/step, {n * steps / wall / 1e6:.2f} M DOF*steps/s "
           f"(target >= 5)")
-    print(f"per step / bare solve pair: {per_step / bare:.2f} (target <= 2)")
+    print(f"per step / bare solve pair: {per_step / bare:.2f} (target <= 2); per step / the "
+          f"run's own solve pairs ({1e3 * in_run:.3f} ms, same load): {per_step / in_run:.2f}")
     print(f"reference: {1e3 * ref_step:.1f} ms/step over {window.n_steps} steps -> speed-up "
           f"{ref_step / per_step:.0f}x (target >= 50); force difference "
           f"{figures['window_force_difference_rel']:.1e} of the static load")

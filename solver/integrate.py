@@ -213,16 +213,23 @@ class _ContactCoupler:
         self.slot_rows = 2 * (BLOCK_NODES + 1)
         self.buf = np.zeros((self.cap * self.slot_rows, n))
         self.row0 = self.slot_rows * (self.block % self.cap) + 2 * (first % BLOCK_NODES)
+        self.rows = (self.row0[:, :, None] + np.arange(4)).reshape(first.shape[0], -1)  # (n_t, 4m)
+        self.rail_dofs_flat = path.dofs[:, :, :4].reshape(first.shape[0], -1)  # (n_t, 4m)
         self.owner = np.full(self.cap, -1)
         wheel = np.unique(path.dofs[:, :, 4])
         wheel_rows = self._solve(wheel)
+        if np.any(wheel_rows[:, rail_dofs.ravel()] != 0.0):
+            raise InvalidModelError("wheels may couple to the rail only through the contacts")
         self.support = np.flatnonzero(np.any(wheel_rows != 0.0, axis=0))
+        lo, hi = self.support[0], self.support[-1] + 1
+        if hi - lo == self.support.size:  # the vehicle block: a contiguous range, use a view
+            self.support = slice(int(lo), int(hi))
         self.wheel_rows = np.ascontiguousarray(wheel_rows[:, self.support])
         self.wheel_index = np.searchsorted(wheel, path.dofs[:, :, 4])  # (n_t, m)
-        self.wheel_col = np.searchsorted(self.support, path.dofs[:, :, 4])  # (n_t, m)
+        support = np.arange(n)[self.support]
+        self.wheel_col = np.searchsorted(support, path.dofs[:, :, 4])  # (n_t, m)
         self.column_solves = wheel.size
         self.m = path.n_contacts
-        self._ar4 = np.arange(4)
         self._W = np.zeros((4 * self.m, self.m))  # block-diagonal rail coefficients
         self._w_rows, self._w_cols = np.arange(4 * self.m), np.repeat(np.arange(self.m), 4)
 
@@ -245,10 +252,8 @@ class _ContactCoupler:
         if np.any(self.owner[blocks % self.cap] != blocks):
             for b in np.unique(blocks[self.owner[blocks % self.cap] != blocks]):
                 self._load(int(b))
-        dofs, coeff = self.path.dofs[step], self.path.coeff[step]
-        rows = (self.row0[step][:, None] + self._ar4).ravel()  # (4m,)
-        rail = self.buf[rows[:, None], dofs[:, :4].ravel()[None, :]]  # (4m, 4m): [(j,b), (i,a)]
-        self._W[self._w_rows, self._w_cols] = coeff[:, :4].ravel()
+        rail = self.buf[self.rows[step][:, None], self.rail_dofs_flat[step]]  # [(j,b), (i,a)]
+        self._W[self._w_rows, self._w_cols] = self.path.coeff[step, :, :4].ravel()
         F = self._W.T @ rail @ self._W  # F[j, i]; symmetric
         wheel = self.wheel_rows[self.wheel_index[step]][:, self.wheel_col[step]]
         return F + wheel  # the wheel coefficient is +1; rail-wheel blocks of K_eff^-1 vanish
@@ -266,7 +271,7 @@ def _solve_contacts(d0: NDArray, F: NDArray, G: float, dz0: NDArray, t: float,
     """Newton with backtracking on g(dz) = dz + F P(dz) - d0 = 0 (m unknowns).
 
     Converged when |g| <= NEWTON_TOL_M: g is in metres of compression, and the
-    Jacobian I + F dP/dz has eigenvalues >= 1, so the error in dz is below |g|.
+    Jacobian I + F dP/dz has real eigenvalues >= 1, so the error in dz is of the order of |g|.
     """
     dz = dz0
     eye = np.eye(d0.size)
@@ -421,7 +426,8 @@ class StepBase:
             part = w[k * n:(k + 1) * n]
             np.multiply(u, cu, out=part)
             part += np.multiply(v, cv, out=tmp)
-            part += np.multiply(acc, ca, out=tmp)
+            if ca != 0.0:  # a5 = 0 for average acceleration
+                part += np.multiply(acc, ca, out=tmp)
         r = self.MC @ w
         r += self.f
         if self.run.forces is not None:
@@ -462,10 +468,13 @@ def integrate_fast(run: RunInput, progress: Callable[[float], None] | None = Non
             raise InvalidModelError("rail_dofs are needed to couple contacts")
         coupler = _ContactCoupler(factor, n, run.rail_dofs, path)
         dz_old = dz
-    newton = 0
+    newton, solve_s, clock = 0, 0.0, time.perf_counter
     for step in range(1, run.n_steps + 1):
         t = step * run.dt_s
-        u_new = factor.solve(stepper.rhs(u, v, acc, step))
+        r = stepper.rhs(u, v, acc, step)
+        t0 = clock()
+        u_new = factor.solve(r)
+        solve_s += clock() - t0
         if coupler is not None:
             d0 = path.compression(step, u_new)
             check_state(d0, t, step)
@@ -482,5 +491,5 @@ def integrate_fast(run: RunInput, progress: Callable[[float], None] | None = Non
     check_state(u, run.n_steps * run.dt_s, run.n_steps)
     counters = {"steps": run.n_steps, "newton_iterations": newton, "solves": run.n_steps,
                 "factorizations": 1, "column_solves": coupler.column_solves if coupler else 0,
-                "dofs": n, "factorization": factor.method}
+                "dofs": n, "factorization": factor.method, "solve_s": solve_s}
     return rec.history(u, v, counters)
