@@ -67,6 +67,9 @@ def test_example_runs_with_live_progress_and_plots(dashboard):
     page.wait_for_selector("#plot-mapping-deformation", timeout=90_000)
     assert min(dashboard.plot_points("plot-mapping-deformation")[:4]) > 10
     assert dashboard.plot_points("plot-mapping-fastener_force_N")[0] > 10
+    line_forces = page.evaluate("""[...document.querySelectorAll('#result .plot')]
+        .filter(e => e.id.endsWith('_N_m')).map(e => e.data[0].y.length)""")
+    assert all(n > 10 for n in line_forces)  # interlayer line forces, when the solver gives them
     dashboard.shot("03-mapping-result")
 
     assert dashboard.errors == []

@@ -215,10 +215,13 @@ function profilePlots(parent, prof, prefix, marks) {
       series, { x: ["position", "m"], y: ["displacement", "mm"] },
       { ...marks, yaxis: { title: { text: "displacement (mm, down +)" }, autorange: "reversed" } });
   }
-  const forces = Object.keys(prof).filter((k) => /_N$|_kN$/.test(k) && Array.isArray(prof[k]));
+  // point forces (N, kN) and line forces (N/m) of springs and interlayers
+  const forces = Object.keys(prof).filter((k) => ["N", "kN", "N/m"].includes(unitOf(k)) && Array.isArray(prof[k]));
   for (const k of forces) {
-    linePlot(plotBox(parent, `${prefix}-${k}`, `${labelOf(k)} along the line (compression +)`, true),
-      [{ x, y: prof[k], name: labelOf(k), mode: "lines" }], { x: ["position", "m"], y: ["force", unitOf(k)] }, marks);
+    const what = unitOf(k) === "N/m" ? "line force" : "force";
+    const name = labelOf(k).includes("force") ? labelOf(k) : `${labelOf(k)} ${what}`;
+    linePlot(plotBox(parent, `${prefix}-${k}`, `${name} along the line (compression +)`, true),
+      [{ x, y: prof[k], name: labelOf(k), mode: "lines" }], { x: ["position", "m"], y: [what, unitOf(k)] }, marks);
   }
 }
 
