@@ -170,8 +170,27 @@ def section_undisturbed(run: Runner, fig: Figures) -> list[str]:
                ["car-body acceleration max, m/s²", "< 1.27 (0.13 g)", s["carbody_acc_max_ms2"],
                 soft["summary"]["carbody_acc_max_ms2"]],
            ]), ""]
-    out += space_time(r, fig, "undisturbed_space_time", "Rail displacement, undisturbed, 350 km/h")
+    for label, res in (("3.7e8 N/m", r), ("6e7 N/m", soft)):
+        out.append(f"- {label}: {lowest_force(res)}")
+    out += ["", *space_time(r, fig, "undisturbed_space_time",
+                            "Rail displacement, undisturbed, 350 km/h")]
     return out
+
+
+def lowest_force(result: dict[str, Any]) -> str:
+    """Where the lowest wheel-rail force of a run occurs (wheel, its position)."""
+    from solver.scenario import VehicleSpec
+    from solver.vehicle import build_train, resolve_vehicle
+
+    h = histories(result)
+    wheel, step = np.unravel_index(np.argmin(h["force_kN"]), h["force_kN"].shape)
+    offsets = build_train(resolve_vehicle(VehicleSpec()), 1).wheel_offset_m
+    sign = 1.0 if h["x_m"][-1] >= h["x_m"][0] else -1.0
+    x_wheel = h["x_m"][step] - sign * offsets[wheel]
+    sc = scenario_from_dict(result["scenario"])
+    abutment = sc.line.bridge.spans * sc.line.bridge.span_length_m
+    return (f"lowest wheel-rail force {h['force_kN'][wheel, step]:.1f} kN, wheel {wheel + 1} "
+            f"at x = {x_wheel:.1f} m (abutment at {abutment:g} m)")
 
 
 def space_time(result: dict[str, Any], fig: Figures, name: str, caption: str) -> list[str]:
