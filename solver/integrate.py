@@ -467,7 +467,7 @@ def integrate_fast(run: RunInput, progress: Callable[[float], None] | None = Non
         if run.rail_dofs is None:
             raise InvalidModelError("rail_dofs are needed to couple contacts")
         coupler = _ContactCoupler(factor, n, run.rail_dofs, path)
-        dz_old = dz
+        dz_1 = dz_2 = dz  # compressions one and two steps back
     newton, solve_s, clock = 0, 0.0, time.perf_counter
     for step in range(1, run.n_steps + 1):
         t = step * run.dt_s
@@ -478,8 +478,8 @@ def integrate_fast(run: RunInput, progress: Callable[[float], None] | None = Non
         if coupler is not None:
             d0 = path.compression(step, u_new)
             check_state(d0, t, step)
-            guess = 2.0 * dz - dz_old  # linear predictor in time
-            dz_old = dz
+            guess = 3.0 * (dz - dz_1) + dz_2  # quadratic predictor in time
+            dz_2, dz_1 = dz_1, dz
             dz, it = _solve_contacts(d0, coupler.flexibility(step), path.hertz_G, guess, t, step)
             newton += it
             coupler.correct(step, u_new, hertz_force(dz, path.hertz_G))
