@@ -58,7 +58,7 @@ def _require(model: BaseModel, names: tuple[str, ...]) -> None:
 
 
 class VehicleIn(Strict):
-    preset: str | None = "CRH380A"  # seed section 4: CRH380A
+    preset: str | None = Field("CRH380A", max_length=64)  # seed section 4: CRH380A
     params: dict[str, NonNegative] = Field(default_factory=dict)
 
     @model_validator(mode="after")
@@ -95,8 +95,8 @@ class SettlementBase(Strict):
     kind: Literal["none", "pier", "bending", "profile"] = "none"
     pier: int | None = Field(None, ge=1)
     amplitude_mm: float | None = Field(None, ge=0, le=1000, allow_inf_nan=False)
-    piers_mm: list[Number] | None = None
-    soil_points: list[Point] | None = None
+    piers_mm: list[Number] | None = Field(None, max_length=101)  # N+1 <= 101 piers
+    soil_points: list[Point] | None = Field(None, max_length=100_000)
 
 
 class SettlementIn(SettlementBase):
@@ -132,7 +132,7 @@ class IrregularityIn(Strict):
     seed: int | None = Field(None, ge=0)
     wavelength_band_m: list[Annotated[float, Field(gt=0, le=1000)]] | None = Field(
         None, min_length=2, max_length=2)
-    points: list[Point] | None = None
+    points: list[Point] | None = Field(None, max_length=1_000_000)
 
     @model_validator(mode="after")
     def _kind_fields(self) -> IrregularityIn:
@@ -194,7 +194,7 @@ class ThresholdSearchIn(Strict):
     settlements: list[SearchSettlementIn] = Field(
         default_factory=lambda: [SearchSettlementIn(kind="pier", pier=6),
                                  SearchSettlementIn(kind="bending")], min_length=1, max_length=20)
-    standard: str = "TB10621-2014"
+    standard: str = Field("TB10621-2014", max_length=64)
     limits: dict[str, LimitValue] = Field(default_factory=dict)
     tolerance_mm: float = Field(0.5, gt=0, le=20, allow_inf_nan=False)  # SPEC 2.8
     max_amplitude_mm: float = Field(80.0, gt=0, le=1000, allow_inf_nan=False)  # SPEC 3.1
