@@ -106,7 +106,7 @@ class RedisJobStore(JobStore):
         with self.redis.pipeline() as pipe:
             while True:
                 try:
-                    pipe.watch(key)
+                    pipe.watch(key)  # type: ignore[no-untyped-call]
                     raw = pipe.get(key)
                     record = None if raw is None else json.loads(raw)
                     if record is None or (allowed is not None and record["status"] not in allowed):
@@ -182,11 +182,12 @@ class FileJobStore(JobStore):
         tmp.write_text(json.dumps(data))
         os.replace(tmp, path)
 
-    def _read(self, path: Path) -> Any:
+    def _read(self, path: Path) -> Record | None:
         try:
             if time.time() - path.stat().st_mtime > self.ttl_s:
                 return None
-            return json.loads(path.read_text())
+            data: Record = json.loads(path.read_text())
+            return data
         except FileNotFoundError:
             return None
 

@@ -167,9 +167,10 @@ def plan_search(store: JobStore, job_id: str, spec: dict[str, Any]) -> list[dict
 
     if not store.transition(job_id, ACTIVE, status="running"):
         return []
-    status, units = guarded(store, job_id, lambda: plan_units(threshold_search_from_dict(spec)))
+    status, planned = guarded(store, job_id, lambda: plan_units(threshold_search_from_dict(spec)))
     if status != "ok":
         return []
+    units: list[dict[str, Any]] = planned
     store.transition(job_id, ACTIVE, runs_planned=len(units), runs_done=0, progress=0.0)
     return units
 

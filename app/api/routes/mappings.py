@@ -36,4 +36,5 @@ def create_mapping(scenario: ScenarioIn, queue: QueueDep, settings: SettingsDep,
     answer = call_worker(queue, MAPPING, [scenario_payload(scenario)], settings.mapping_timeout_s)
     if "error" in answer:
         raise HTTPException(422, answer["error"])
-    return answer["result"]
+    result: dict[str, Any] = answer["result"]
+    return result
