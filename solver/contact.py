@@ -39,14 +39,14 @@ def hertz_constant(wheel_radius_m: float, tread: str = "conical") -> float:
 
 def hertz_force(dz_m: NDArray[np.float64], G: float) -> NDArray[np.float64]:
     """Contact force P (N, compression) for compression dz (m); zero in loss of contact."""
-    dz = np.maximum(np.asarray(dz_m, dtype=float), 0.0)
-    return (dz / G) ** 1.5
+    dz = np.maximum(dz_m, 0.0)
+    return dz * np.sqrt(dz) * G**-1.5  # (dz / G)^1.5 without the slow power
 
 
 def hertz_stiffness(dz_m: NDArray[np.float64], G: float) -> NDArray[np.float64]:
     """dP/d(dz) = 1.5 dz^0.5 / G^1.5 (N/m); zero in loss of contact."""
-    dz = np.maximum(np.asarray(dz_m, dtype=float), 0.0)
-    return 1.5 * np.sqrt(dz) / G**1.5
+    dz = np.maximum(dz_m, 0.0)
+    return np.sqrt(dz) * (1.5 * G**-1.5)
 
 
 def hertz_compression(force_N: NDArray[np.float64], G: float) -> NDArray[np.float64]:
