@@ -331,8 +331,8 @@ def simulate(scenario: Scenario, progress: Callable[[float], None] | None = None
         answer["time_histories"] = time_histories(result, out.decimate)
     answer["settlement_profile"] = _settlement_profile(mapping)
     if out.s_transform:
-        answer["s_transform"] = {"signal": "wheel_rail_force_kN of wheel 1", **decimated_s_transform(
-            result.wheel_rail_force_N[0] * 1e-3, 1.0 / geometry.dt_s)}
+        spectrum = decimated_s_transform(result.wheel_rail_force_N[0] * 1e-3, 1.0 / geometry.dt_s)
+        answer["s_transform"] = {"signal": "wheel_rail_force_kN of wheel 1", **spectrum}
     if out.rail_space_time:
         answer["rail_space_time"] = {"x_m": _rounded(result.rail_field_x_m, digits=4),
                                      "t_s": _rounded(result.rail_field_t_s, digits=7),
