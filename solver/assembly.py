@@ -20,7 +20,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
-from solver.boundary import viscoelastic_boundary
+from solver.boundary import abutment_wall, viscoelastic_boundary
 from solver.elements.beam import hermite_load, hermite_mass, hermite_stiffness
 from solver.elements.quad4 import quad4_mass, quad4_stiffness
 from solver.elements.springs import (
@@ -257,7 +257,8 @@ def _pieces(geometry: LineGeometry, layout: TrackLayout, meshes: LineMeshes,
                                        meshes.soil)
     k_il, c_il = track.interlayer_stiffness_N_m2, track.interlayer_damping_Ns_m2
     n_dof = K_soil.shape[0]
-    boundary = viscoelastic_boundary(soil, track)
+    boundary = viscoelastic_boundary(soil, track, sides=("right", "bottom"))
+    boundary += abutment_wall(soil, track, geometry.n_spans + 1)
     K_bounded = sp.csr_array(K_soil + assemble_pieces(boundary, n_dof).matrices()[0])
     k_bed, c_bed = extension_bed(soil, K_bounded, track.slab_length_m)
     groups: list[PieceRows] = [

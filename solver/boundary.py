@@ -6,8 +6,14 @@ thickness)::
 
     K_N = α_N G / r,  K_T = α_T G / r,  C_N = ρ c_p,  C_T = ρ c_s
 
-applied on the sides (``x`` normal) and the bottom (``z`` normal) of the
-structured soil mesh. ``r`` is the distance from the source to the boundary;
+applied on the far side (``x`` normal) and the bottom (``z`` normal) of the
+structured soil mesh. The near side is not an open boundary: it is the back
+wall of the abutment, a massive pile-founded structure (assumption: rigid,
+rough), so the fill is tied to it horizontally and vertically by the seed's
+strong springs (App. III) and the vertical ties move with the abutment (pier
+N+1) when it settles. An open boundary there would leave the soil corner
+behind the abutment as soft as a free edge, a stiffness step the track
+does not have. ``r`` is the distance from the source to the boundary;
 assumption: the source is the track load on the surface, so ``r`` is the
 model depth for every boundary (``distance_m`` overrides it).
 """
@@ -47,18 +53,38 @@ def _edge(soil: SoilMesh, rows: NDArray[np.int64], cols: NDArray[np.int64],
     ]
 
 
+def abutment_wall(soil: SoilMesh, track: TrackParameters, abutment_pier: int) -> list[PieceRows]:
+    """Ties of the soil's near face to the abutment: (horizontal, vertical) groups.
+
+    Stiffness: the strong spring per unit area (seed App. III, 1e11, read per
+    m²) times the node's tributary area; the vertical ties carry the abutment's
+    pier number so that a settlement of that pier moves them.
+    """
+    nz = soil.shape[0]
+    rows = np.arange(nz + 1)
+    dofs = soil.first_dof + 2 * soil.node_id(rows, np.zeros(nz + 1, dtype=np.int64))
+    k = track.interlayer_stiffness_N_m2 * tributary_lengths(soil.z_nodes_m) * soil.thickness_m
+    x = np.full(nz + 1, soil.x_nodes_m[0])
+    return [nodal_springs(dofs, k, np.zeros_like(k), x, "abutment_wall"),
+            nodal_springs(dofs + 1, k, np.zeros_like(k), x, "abutment_wall", pier=abutment_pier)]
+
+
 def viscoelastic_boundary(soil: SoilMesh, track: TrackParameters,
-                          distance_m: float | None = None) -> list[PieceRows]:
-    """Boundary pieces of ``soil``: six groups, (normal, tangential) of left, right, bottom."""
+                          distance_m: float | None = None,
+                          sides: tuple[str, ...] = ("left", "right", "bottom")) -> list[PieceRows]:
+    """Boundary pieces of ``soil``: (normal, tangential) groups of the named sides."""
     nz, nx = soil.shape
     r = float(soil.z_nodes_m[-1]) if distance_m is None else distance_m
     z_rows = np.arange(nz + 1)
     el_rows = np.minimum(z_rows, nz - 1)
     x_cols = np.arange(nx + 1)
     groups = []
-    for col, el_col in ((0, 0), (nx, nx - 1)):
-        groups += _edge(soil, z_rows, np.full(nz + 1, col), el_rows, np.full(nz + 1, el_col),
-                        soil.z_nodes_m, 0, track, r)
+    for side, col, el_col in (("left", 0, 0), ("right", nx, nx - 1)):
+        if side in sides:
+            groups += _edge(soil, z_rows, np.full(nz + 1, col), el_rows,
+                            np.full(nz + 1, el_col), soil.z_nodes_m, 0, track, r)
+    if "bottom" not in sides:
+        return groups
     groups += _edge(soil, np.full(nx + 1, nz), x_cols, np.full(nx + 1, nz - 1),
                     np.minimum(x_cols, nx - 1), soil.x_nodes_m, 1, track, r)
     return groups

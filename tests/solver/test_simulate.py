@@ -135,3 +135,18 @@ def test_step_limit_and_bad_speed_are_refused():
     with pytest.raises(InvalidModelError) as err:
         simulate(scenario_from_dict({"speed_kmh": -5.0}))
     assert err.value.field == "speed_kmh"
+
+
+def test_smooth_line_crosses_the_abutment_without_impact():
+    """Pins the free-soil-edge bug: with an open boundary behind the abutment the
+    soil corner was as soft as a free edge and every wheel crossing it unloaded
+    completely (0 kN) on an undisturbed line. The fill is tied to the abutment
+    wall now; on a smooth line the force stays within 10 % of the static load."""
+    scenario = scenario_from_dict({
+        "run": {"start_m": 150.0, "distance_m": 40.0},
+        "outputs": {"time_histories": True, "decimate": 1},
+    })
+    result = simulate(scenario)
+    force = np.asarray(result["time_histories"]["wheel_rail_force_kN"])
+    static = result["summary"]["static_wheel_load_kN"]
+    assert np.all(np.abs(force / static - 1.0) < 0.10), (force.min(), force.max())
