@@ -97,12 +97,15 @@ def test_a_2x1_threshold_search_completes_with_partial_rows_seen_while_running(s
 
 @needs_simulate
 def test_a_running_simulation_can_be_cancelled(service):
-    long = {**SMALL, "run": {"distance_m": 2000}, "outputs": {"time_histories": False}}
+    long = {**SMALL, "run": {"distance_m": 300}, "outputs": {"time_histories": False}}
     location = service.post("/v1/simulations", long).headers["Location"]
     running = lambda: service.get(location).json()["status"] == "running"  # noqa: E731
     service.wait_for(running, 60, "the run to start")
     assert service.delete(location).json()["status"] == "cancelled"
-    time.sleep(1.0)
+    cancelled_at = time.monotonic()
+    # the one worker is free again long before the 300 m run (~18 s) could have ended
+    after, _ = service.follow(service.post("/v1/simulations", SMALL).headers["Location"])
+    assert after["status"] == "succeeded" and time.monotonic() - cancelled_at < 12
     assert service.get(location).json()["status"] == "cancelled"
     assert service.get(f"{location}/result").status_code == 409
 
