@@ -14,6 +14,13 @@ is what the API shows as partial rows while the search runs.
 
 Everything expires ``ttl_s`` seconds after its last write. Worker liveness
 (heartbeats) lives here too, so ``/readyz`` needs no broker broadcast.
+
+Reliability: the ids of queued/running jobs form an *active set*, which bounds
+the queue (:meth:`JobStore.create` with a ``limit``) and lets a worker find
+the running jobs whose claiming worker (``record["worker"]``) stopped beating
+(:func:`worker.tasks.reap`). A result is written once
+(:meth:`JobStore.set_result`), so a redelivered job never replaces it, and
+:meth:`JobStore.remember` maps an idempotency key to one job id.
 """
 
 from __future__ import annotations
@@ -29,10 +36,22 @@ from pathlib import Path
 from typing import Any
 
 import redis
+from redis.backoff import ExponentialBackoff
+from redis.retry import Retry
 
 ACTIVE = frozenset({"queued", "running"})
 FINAL = frozenset({"succeeded", "failed", "cancelled"})
 Record = dict[str, Any]
+
+
+def advance(record: Record | None, allowed: frozenset[str] | None, expect: Record | None,
+            fields: Record) -> Record | None:
+    """The record with ``fields`` merged, or None if it may not move (see ``transition``)."""
+    if record is None or (allowed is not None and record["status"] not in allowed):
+        return None
+    if any(record.get(k) != v for k, v in (expect or {}).items()):
+        return None
+    return {**record, **fields, "updated_at": time.time()}
 
 
 class JobStore(ABC):
@@ -42,17 +61,36 @@ class JobStore(ABC):
         self.ttl_s = ttl_s
 
     @abstractmethod
-    def create(self, record: Record) -> None: ...
+    def create(self, record: Record, limit: int = 0) -> bool:
+        """Write a queued record and add it to the active set; False (nothing written)
+        if ``limit`` > 0 active jobs are already there."""
+
+    @abstractmethod
+    def active_ids(self) -> list[str]:
+        """Ids of the jobs not yet final (queued or running)."""
+
+    @abstractmethod
+    def remember(self, name: str, value: str | None) -> str | None:
+        """Store ``value`` under ``name`` unless one is there (None: only read); return the
+        stored value."""
+
+    @abstractmethod
+    def last_beat(self, worker: str) -> float | None:
+        """When ``worker`` last beat (epoch seconds), None if never or long ago."""
 
     @abstractmethod
     def get(self, job_id: str) -> Record | None: ...
 
     @abstractmethod
-    def transition(self, job_id: str, allowed: frozenset[str] | None, **fields: Any) -> bool:
-        """Merge ``fields`` into the record if its status is in ``allowed`` (None: any)."""
+    def transition(self, job_id: str, allowed: frozenset[str] | None,
+                   expect: Record | None = None, **fields: Any) -> bool:
+        """Merge ``fields`` into the record if its status is in ``allowed`` (None: any) and
+        every ``expect`` field has the value given (compare-and-set); a final status
+        leaves the active set."""
 
     @abstractmethod
-    def set_result(self, job_id: str, result: Record) -> None: ...
+    def set_result(self, job_id: str, result: Record) -> bool:
+        """Store the job's result unless one is stored already; True if this call did."""
 
     @abstractmethod
     def get_result(self, job_id: str) -> Record | None: ...
@@ -87,40 +125,75 @@ class RedisJobStore(JobStore):
 
     prefix = "ridesafe"
 
-    def __init__(self, url: str, ttl_s: int) -> None:
+    def __init__(self, url: str, ttl_s: int, retry_s: float = 0.0) -> None:
+        """``retry_s`` > 0: ride out a Redis restart, retrying a lost connection for about
+        that long (workers); 0: fail at once so the API answers 503."""
         super().__init__(ttl_s)
-        self.redis = redis.Redis.from_url(url, socket_timeout=5, socket_connect_timeout=2)
+        retry = {}
+        if retry_s > 0:
+            retry = {"retry": Retry(ExponentialBackoff(cap=1.0, base=0.05), int(retry_s) + 5),
+                     "retry_on_error": [redis.ConnectionError, redis.TimeoutError]}
+        self.redis = redis.Redis.from_url(url, socket_timeout=5, socket_connect_timeout=2,
+                                          **retry)
+        self.active_key = f"{self.prefix}:active"
 
     def _key(self, job_id: str, part: str = "job") -> str:
         return f"{self.prefix}:{part}:{job_id}"
 
-    def create(self, record: Record) -> None:
-        self.redis.set(self._key(record["id"]), json.dumps(record), ex=self.ttl_s)
+    def create(self, record: Record, limit: int = 0) -> bool:
+        job_id = record["id"]
+        pipe = self.redis.pipeline()
+        pipe.sadd(self.active_key, job_id)
+        pipe.scard(self.active_key)
+        if 0 < limit < int(pipe.execute()[-1]):  # reserve, then check: never over the limit
+            self.redis.srem(self.active_key, job_id)
+            return False
+        self.redis.set(self._key(job_id), json.dumps(record), ex=self.ttl_s)
+        return True
+
+    def active_ids(self) -> list[str]:
+        return sorted(m.decode() for m in self.redis.smembers(self.active_key))
+
+    def remember(self, name: str, value: str | None) -> str | None:
+        key = self._key(name, "idem")
+        if value is not None and self.redis.set(key, value, nx=True, ex=self.ttl_s):
+            return value
+        stored = self.redis.get(key)
+        return None if stored is None else stored.decode()
+
+    def last_beat(self, worker: str) -> float | None:
+        seen = self.redis.get(self._key(worker, "worker"))
+        return None if seen is None else float(seen)
 
     def get(self, job_id: str) -> Record | None:
         raw = self.redis.get(self._key(job_id))
         return None if raw is None else json.loads(raw)
 
-    def transition(self, job_id: str, allowed: frozenset[str] | None, **fields: Any) -> bool:
+    def transition(self, job_id: str, allowed: frozenset[str] | None,
+                   expect: Record | None = None, **fields: Any) -> bool:
         key = self._key(job_id)
         with self.redis.pipeline() as pipe:
             while True:
                 try:
                     pipe.watch(key)  # type: ignore[no-untyped-call]
                     raw = pipe.get(key)
-                    record = None if raw is None else json.loads(raw)
-                    if record is None or (allowed is not None and record["status"] not in allowed):
+                    record = advance(None if raw is None else json.loads(raw), allowed, expect,
+                                     fields)
+                    if record is None:
+                        pipe.unwatch()  # type: ignore[no-untyped-call]
                         return False
-                    record.update(fields, updated_at=time.time())
                     pipe.multi()
                     pipe.set(key, json.dumps(record), ex=self.ttl_s)
+                    if record["status"] in FINAL:
+                        pipe.srem(self.active_key, job_id)
                     pipe.execute()
                     return True
                 except redis.WatchError:
                     continue
 
-    def set_result(self, job_id: str, result: Record) -> None:
-        self.redis.set(self._key(job_id, "result"), json.dumps(result), ex=self.ttl_s)
+    def set_result(self, job_id: str, result: Record) -> bool:
+        key = self._key(job_id, "result")
+        return bool(self.redis.set(key, json.dumps(result), nx=True, ex=self.ttl_s))
 
     def get_result(self, job_id: str) -> Record | None:
         raw = self.redis.get(self._key(job_id, "result"))
@@ -170,11 +243,30 @@ class FileJobStore(JobStore):
         self.root = Path(root)
         (self.root / "jobs").mkdir(parents=True, exist_ok=True)
         (self.root / "workers").mkdir(parents=True, exist_ok=True)
+        (self.root / "active").mkdir(parents=True, exist_ok=True)
+        (self.root / "keys").mkdir(parents=True, exist_ok=True)
+
+    @staticmethod
+    def _safe(name: str) -> str:
+        if not name or "/" in name or name.startswith(".") or "\0" in name:
+            raise ValueError(f"bad name {name!r}")
+        return name
 
     def _dir(self, job_id: str) -> Path:
-        if not job_id or "/" in job_id or job_id.startswith("."):
-            raise ValueError(f"bad job id {job_id!r}")
-        return self.root / "jobs" / job_id
+        return self.root / "jobs" / self._safe(job_id)
+
+    @staticmethod
+    def _create_once(path: Path, text: str) -> bool:
+        """Write ``text`` to a new file; False if the file exists (atomic via a hard link)."""
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.{time.monotonic_ns()}.tmp")
+        tmp.write_text(text)
+        try:
+            os.link(tmp, path)
+            return True
+        except FileExistsError:
+            return False
+        finally:
+            tmp.unlink()
 
     @staticmethod
     def _write(path: Path, data: Any) -> None:
@@ -201,28 +293,55 @@ class FileJobStore(JobStore):
             finally:
                 fcntl.flock(lock, fcntl.LOCK_UN)
 
-    def create(self, record: Record) -> None:
+    def create(self, record: Record, limit: int = 0) -> bool:
         self._purge_expired()
+        marker = self.root / "active" / self._safe(record["id"])
+        marker.touch()
+        if limit > 0 and len(self.active_ids()) > limit:  # reserve, then check: never over
+            marker.unlink()
+            return False
         folder = self._dir(record["id"])
         (folder / "units").mkdir(parents=True, exist_ok=True)
         self._write(folder / "record.json", record)
+        return True
+
+    def active_ids(self) -> list[str]:
+        return sorted(p.name for p in (self.root / "active").iterdir()
+                      if not p.name.startswith("."))
+
+    def remember(self, name: str, value: str | None) -> str | None:
+        path = self.root / "keys" / self._safe(name)
+        if value is not None:
+            self._create_once(path, value)
+        try:
+            return path.read_text()
+        except FileNotFoundError:
+            return None
+
+    def last_beat(self, worker: str) -> float | None:
+        try:
+            return float((self.root / "workers" / self._safe(worker)).read_text())
+        except (FileNotFoundError, ValueError):
+            return None
 
     def get(self, job_id: str) -> Record | None:
         return self._read(self._dir(job_id) / "record.json")
 
-    def transition(self, job_id: str, allowed: frozenset[str] | None, **fields: Any) -> bool:
+    def transition(self, job_id: str, allowed: frozenset[str] | None,
+                   expect: Record | None = None, **fields: Any) -> bool:
         if self.get(job_id) is None:
             return False
         with self._locked(job_id) as folder:
-            record = self._read(folder / "record.json")
-            if record is None or (allowed is not None and record["status"] not in allowed):
+            record = advance(self._read(folder / "record.json"), allowed, expect, fields)
+            if record is None:
                 return False
-            record.update(fields, updated_at=time.time())
             self._write(folder / "record.json", record)
+            if record["status"] in FINAL:
+                (self.root / "active" / job_id).unlink(missing_ok=True)
             return True
 
-    def set_result(self, job_id: str, result: Record) -> None:
-        self._write(self._dir(job_id) / "result.json", result)
+    def set_result(self, job_id: str, result: Record) -> bool:
+        return self._create_once(self._dir(job_id) / "result.json", json.dumps(result))
 
     def get_result(self, job_id: str) -> Record | None:
         return self._read(self._dir(job_id) / "result.json")
@@ -265,10 +384,11 @@ class FileJobStore(JobStore):
                 for path in sorted(folder.rglob("*"), reverse=True):
                     path.rmdir() if path.is_dir() else path.unlink()
                 folder.rmdir()
+                (self.root / "active" / folder.name).unlink(missing_ok=True)
 
 
-def store_from_settings(settings: Any) -> JobStore:
+def store_from_settings(settings: Any, retry_s: float = 0.0) -> JobStore:
     """The store for the configured deployment (Redis, else files under data_dir)."""
     if settings.redis_url:
-        return RedisJobStore(settings.redis_url, settings.result_expires_s)
+        return RedisJobStore(settings.redis_url, settings.result_expires_s, retry_s)
     return FileJobStore(settings.data_dir, settings.result_expires_s)

@@ -4,9 +4,20 @@ Each task converts its JSON payload with the solver's strict reader, calls
 one solver entry point, reports throttled progress to the job record (and,
 on Redis, the Celery task state), and stores the result. A :class:`SimulationError`
 becomes a structured failed job ``{code, message, field}`` and is not
-retried; any other exception is recorded and raised again (it is a bug). A
-worker that dies mid-task leaves the message unacknowledged (``acks_late``),
-so the job runs again on another worker.
+retried; any other exception is recorded and raised again (it is a bug).
+
+Nothing is lost when a worker dies. A pool process killed mid-task leaves the
+message unacknowledged (``acks_late`` + ``reject_on_worker_lost``), so Celery
+delivers it again. A whole worker killed (SIGKILL, a lost machine) leaves its
+job ``running`` under the worker's name, whose heartbeat then stops: every
+worker's heartbeat thread runs :func:`reap`, which puts such a simulation back
+to ``queued`` and sends it again (on Redis the broker would only redeliver it
+after the visibility timeout; the embedded transport never would). Redelivery
+is idempotent: :func:`start` runs a job only if it is queued or its claimant
+is dead (or is this very worker, after a lost pool process), the result is
+written once and a finished job's duplicate is skipped. Workers' job-store
+calls retry a lost Redis connection for ``worker_store_retry_s``, so a Redis
+restart pauses a run instead of failing it.
 
 A threshold search is planned here and fanned out as a Celery group of
 independent runs; each run stores its row, and the run that completes the
@@ -16,20 +27,22 @@ set combines them (claimed once, atomically, through the job store).
 from __future__ import annotations
 
 import logging
-import os
 import socket
 import threading
 import time
+import uuid
 from collections.abc import Callable
 from functools import lru_cache
 from typing import Any
 
+import redis
 from celery import group
 from celery.exceptions import SoftTimeLimitExceeded
 from celery.signals import worker_ready, worker_shutdown
 
 from app.core.config import get_settings
 from app.jobs import ACTIVE, JobStore, store_from_settings
+from app.queue import SIMULATE
 from solver.errors import SimulationError
 from solver.scenario import scenario_from_dict, threshold_search_from_dict
 from worker.celery_app import celery_app
@@ -42,9 +55,26 @@ class JobCancelled(Exception):
     """The job was cancelled (or expired) while it ran."""
 
 
+# One per worker process tree: imported before the pool forks, so pool processes share it;
+# a restarted worker (same node name) is a new incarnation whose jobs are not the old one's.
+INCARNATION = uuid.uuid4().hex[:8]
+REQUEUE = {"simulation": SIMULATE}  # kinds the reaper sends again, by task name
+
+
 @lru_cache
 def job_store() -> JobStore:
-    return store_from_settings(get_settings())
+    settings = get_settings()
+    return store_from_settings(settings, retry_s=settings.worker_store_retry_s)
+
+
+def worker_name(nodename: str | None) -> str:
+    """The heartbeat name of this worker: its Celery node name and incarnation."""
+    return f"{nodename or socket.gethostname()}.{INCARNATION}"
+
+
+def alive(store: JobStore, worker: str | None, max_age_s: float) -> bool:
+    seen = store.last_beat(worker) if worker else None
+    return seen is not None and time.time() - seen <= max_age_s
 
 
 class ProgressReporter:
@@ -70,7 +100,12 @@ class ProgressReporter:
         self.last = now
         fraction = min(max(float(fraction), 0.0), 1.0)
         fields = {"progress": fraction} if self.write else {}
-        if not self.store.transition(self.job_id, ACTIVE, **fields):
+        try:
+            moved = self.store.transition(self.job_id, ACTIVE, **fields)
+        except (redis.RedisError, OSError):  # store away longer than its retries: run on
+            log.warning("progress of %s not recorded: the job store is unreachable", self.job_id)
+            return
+        if not moved:
             raise JobCancelled(self.job_id)
         self.writes += 1
         if self.on_progress is not None:
@@ -99,10 +134,27 @@ def guarded(store: JobStore, job_id: str, work: Callable[[], Any]) -> tuple[str,
         raise
 
 
+def start(store: JobStore, job_id: str, worker: str, alive_s: float) -> bool:
+    """Claim a job for ``worker``: if it is queued, or running under a dead claimant or under
+    ``worker`` itself (its pool process was lost). A live claimant keeps it (a duplicate
+    delivery is skipped); compare-and-set, so two deliveries never both start it."""
+    record = store.get(job_id)
+    if record is None or record["status"] not in ACTIVE:
+        return False
+    claimant = record.get("worker")
+    if record["status"] == "running" and claimant != worker and alive(store, claimant, alive_s):
+        return False
+    return store.transition(job_id, ACTIVE, expect={"status": record["status"], "worker": claimant},
+                            status="running", worker=worker,
+                            attempts=int(record.get("attempts") or 0) + 1)
+
+
 def run_job(store: JobStore, job_id: str, work: Callable[[ProgressReporter], dict[str, Any]],
-            reporter: ProgressReporter) -> str:
-    """Run ``work`` for a queued/running job and record how it ended; return the status."""
-    if not store.transition(job_id, ACTIVE, status="running"):
+            reporter: ProgressReporter, worker: str = "local", alive_s: float = 10.0) -> str:
+    """Run ``work`` for a queued (or orphaned) job and record how it ended; return the status.
+
+    The result is written once: a run that finds one stored (a duplicate) keeps it."""
+    if not start(store, job_id, worker, alive_s):
         return "skipped"
     status, result = guarded(store, job_id, lambda: work(reporter))
     if status != "ok":
@@ -110,6 +162,28 @@ def run_job(store: JobStore, job_id: str, work: Callable[[ProgressReporter], dic
     store.set_result(job_id, result)
     store.transition(job_id, ACTIVE, status="succeeded", progress=1.0)
     return "succeeded"
+
+
+def reap(store: JobStore, alive_s: float, send: Callable[[str, list[Any]], Any]) -> list[str]:
+    """Queue again every running simulation whose worker has not beaten for ``alive_s``.
+
+    ``send(task_name, args)`` enqueues. The move running -> queued is conditional on the
+    dead claimant, so of several reapers exactly one sends. Returns the ids sent again."""
+    sent = []
+    for job_id in store.active_ids():
+        record = store.get(job_id)
+        if record is None or record["status"] != "running" or record["kind"] not in REQUEUE:
+            continue
+        claimant = record.get("worker")
+        if alive(store, claimant, alive_s):
+            continue
+        if store.transition(job_id, frozenset({"running"}), expect={"worker": claimant},
+                            status="queued", worker=None, progress=0.0,
+                            requeued=int(record.get("requeued") or 0) + 1):
+            log.warning("job %s: worker %s went silent; queued again", job_id, claimant)
+            send(REQUEUE[record["kind"]], [job_id, record["request"]])
+            sent.append(job_id)
+    return sent
 
 
 def simulate_scenario(scenario: dict[str, Any], progress: Progress) -> dict[str, Any]:
@@ -137,7 +211,8 @@ def _reporter(task: Any, job_id: str, *, write: bool = True) -> ProgressReporter
 @celery_app.task(name="ridesafe.simulate", bind=True, ignore_result=True)
 def simulate_task(self: Any, job_id: str, scenario: dict[str, Any]) -> str:
     return run_job(job_store(), job_id, lambda p: simulate_scenario(scenario, p),
-                   _reporter(self, job_id))
+                   _reporter(self, job_id), worker=worker_name(self.request.hostname),
+                   alive_s=get_settings().worker_alive_s)
 
 
 @celery_app.task(name="ridesafe.mapping")
@@ -226,19 +301,34 @@ def threshold_unit_task(self: Any, job_id: str, index: int, unit: dict[str, Any]
 
 
 class Heartbeat(threading.Thread):
-    """Marks this worker alive in the job store every ``interval_s`` (for /readyz)."""
+    """Marks this worker alive in the job store every ``interval_s`` (for /readyz and the
+    reaper) and, every ``alive_s``, reaps the jobs of silent workers (:func:`reap`).
 
-    def __init__(self, store: JobStore, name: str, interval_s: float) -> None:
+    It reaps only once its own beats have landed for ``alive_s`` in a row: just after a
+    store outage every worker looks silent, and their jobs are still running."""
+
+    def __init__(self, store: JobStore, name: str, interval_s: float, alive_s: float = 10.0,
+                 send: Callable[[str, list[Any]], Any] | None = None) -> None:
         super().__init__(name="ridesafe-heartbeat", daemon=True)
         self.store, self.worker, self.interval_s = store, name, interval_s
+        self.alive_s, self.send = alive_s, send
         self.stopped = threading.Event()
 
     def run(self) -> None:
+        healthy_since = last_reap = last_beat = time.monotonic()
         while not self.stopped.is_set():
             try:
                 self.store.beat(self.worker)
+                now = time.monotonic()
+                if now - last_beat > 2 * self.interval_s + 1:  # the beat waited for the store
+                    healthy_since = now
+                last_beat = now
+                if self.send and now - max(healthy_since, last_reap) >= self.alive_s:
+                    reap(self.store, self.alive_s, self.send)
+                    last_reap = now
             except Exception:  # the store may be briefly unreachable; keep beating
                 log.exception("worker heartbeat failed")
+                healthy_since = time.monotonic()
             self.stopped.wait(self.interval_s)
 
     def stop(self) -> None:
@@ -252,8 +342,13 @@ _heartbeat: list[Heartbeat] = []
 
 @worker_ready.connect
 def _start_heartbeat(sender: Any = None, **_: Any) -> None:
-    name = f"{getattr(sender, 'hostname', None) or socket.gethostname()}.{os.getpid()}"
-    beat = Heartbeat(job_store(), name, get_settings().worker_heartbeat_s)
+    settings = get_settings()
+
+    def send(name: str, args: list[Any]) -> None:
+        celery_app.send_task(name, args=args)
+
+    beat = Heartbeat(job_store(), worker_name(getattr(sender, "hostname", None)),
+                     settings.worker_heartbeat_s, settings.worker_alive_s, send)
     beat.start()
     _heartbeat.append(beat)
 

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import math
+import threading
+import time
 from functools import lru_cache
 from typing import Annotated
 
-from fastapi import Depends, HTTPException, status
+from fastapi import Depends, HTTPException, Request, status
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from app.core.config import Settings, get_settings
@@ -40,24 +43,68 @@ def key_owner(key: str) -> str:
 
 
 def match_key(presented: str, keys: list[str]) -> bool:
-    """Constant-time comparison against every configured key (no early exit)."""
+    """Constant-time comparison against every configured key (no early exit); digests of
+    equal length are compared, so not even a key's length leaks."""
+    digest = hashlib.sha256(presented.encode()).digest()
     found = False
     for key in keys:
-        found |= hmac.compare_digest(presented.encode(), key.encode())
+        found |= hmac.compare_digest(digest, hashlib.sha256(key.encode()).digest())
     return found
 
 
-def get_owner(settings: SettingsDep,
+class RateLimiter:
+    """A token bucket per caller: ``per_minute`` requests a minute, bursts of as many.
+
+    In the API process's memory (one bucket set per API process; assumption: a
+    deployment that runs several API processes divides the limit between them).
+    """
+
+    def __init__(self) -> None:
+        self.buckets: dict[str, tuple[float, float]] = {}  # caller -> (tokens, when)
+        self.lock = threading.Lock()
+
+    def wait_s(self, caller: str, per_minute: int) -> float:
+        """Take a token for ``caller``: 0 if there was one, else seconds until there is."""
+        rate, now = per_minute / 60.0, time.monotonic()
+        with self.lock:
+            tokens, then = self.buckets.get(caller, (float(per_minute), now))
+            tokens = min(float(per_minute), tokens + (now - then) * rate)
+            if tokens >= 1.0:
+                self.buckets[caller] = (tokens - 1.0, now)
+                return 0.0
+            self.buckets[caller] = (tokens, now)
+            return (1.0 - tokens) / rate
+
+
+limiter = RateLimiter()
+
+
+def rate_limit(settings: Settings, request: Request, owner: str | None) -> None:
+    """429 with Retry-After once the caller (key, else client address) is over its limit."""
+    if settings.rate_limit_per_minute <= 0:
+        return
+    caller = owner or (request.client.host if request.client else "anonymous")
+    wait = limiter.wait_s(caller, settings.rate_limit_per_minute)
+    if wait > 0:
+        raise HTTPException(status.HTTP_429_TOO_MANY_REQUESTS,
+                            f"rate limit of {settings.rate_limit_per_minute} requests a minute "
+                            "reached", headers={"Retry-After": str(math.ceil(wait))})
+
+
+def get_owner(settings: SettingsDep, request: Request,
               credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
               ) -> str | None:
-    """None when no keys are configured; else the caller's owner tag, or 401."""
+    """None when no keys are configured; else the caller's owner tag, or 401; then the
+    caller's rate limit (429)."""
     keys = settings.api_key_list
-    if not keys:
-        return None
-    if credentials is None or not match_key(credentials.credentials, keys):
-        raise HTTPException(status.HTTP_401_UNAUTHORIZED, "a valid API key is required",
-                            headers={"WWW-Authenticate": "Bearer"})
-    return key_owner(credentials.credentials)
+    owner = None
+    if keys:
+        if credentials is None or not match_key(credentials.credentials, keys):
+            raise HTTPException(status.HTTP_401_UNAUTHORIZED, "a valid API key is required",
+                                headers={"WWW-Authenticate": "Bearer"})
+        owner = key_owner(credentials.credentials)
+    rate_limit(settings, request, owner)
+    return owner
 
 
 OwnerDep = Annotated[str | None, Depends(get_owner)]

@@ -3,15 +3,23 @@
 Submit writes the record first (so the id exists before any worker sees it),
 then enqueues by task name. Every read checks the owner: another key's job
 is a 404, exactly like an unknown id.
+
+A submission is refused with 503 and ``Retry-After`` once ``queue_limit`` jobs
+are queued or running. An ``Idempotency-Key`` header makes a retried
+submission return the job the first one created (the same key with another
+body is a 409).
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
+import re
 import time
 import uuid
 from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException, Query, Request, Response, status
+from fastapi import APIRouter, Header, HTTPException, Query, Request, Response, status
 
 from app.api.deps import OwnerDep, StoreDep
 from app.jobs import ACTIVE, JobStore, Record
@@ -20,6 +28,11 @@ from worker.schemas import JobAccepted, JobLinks, JobStatus
 
 TimeHistories = Annotated[bool, Query(description="false leaves out time_histories")]
 COLLECTION = {"simulation": "simulations", "threshold_search": "threshold-searches"}
+JOB_ID = re.compile(r"[0-9a-f]{32}")  # uuid4().hex: nothing else reaches the store
+QUEUE_FULL_RETRY_S = 10  # assumption: a short simulation's duration
+IdempotencyKey = Annotated[str | None, Header(
+    alias="Idempotency-Key", max_length=200,
+    description="a retried submission with the same key returns the same job")]
 
 
 def links(request: Request, kind: str, job_id: str) -> JobLinks:
@@ -27,14 +40,49 @@ def links(request: Request, kind: str, job_id: str) -> JobLinks:
     return JobLinks(self=base, result=f"{base}/result")
 
 
+def accepted(request: Request, response: Response, kind: str, job_id: str,
+             job_status: str) -> JobAccepted:
+    job_links = links(request, kind, job_id)
+    response.headers["Location"] = job_links.self
+    return JobAccepted(id=job_id, status=job_status, links=job_links)
+
+
+def earlier(store: JobStore, request: Request, response: Response, kind: str,
+            stored: str | None, digest: str) -> JobAccepted | None:
+    """The job an earlier submission with this idempotency key created, if any."""
+    if stored is None:
+        return None
+    job_id, _, body = stored.partition(" ")
+    if body != digest:
+        raise HTTPException(status.HTTP_409_CONFLICT,
+                            "Idempotency-Key: already used with a different request body")
+    record = store.get(job_id) or {"status": "queued"}
+    return accepted(request, response, kind, job_id, record["status"])
+
+
 def submit(request: Request, response: Response, store: JobStore, queue: TaskQueue, *,
-           kind: str, task: str, payload: dict[str, Any], owner: str | None) -> JobAccepted:
+           kind: str, task: str, payload: dict[str, Any], owner: str | None,
+           queue_limit: int = 0, idempotency_key: str | None = None) -> JobAccepted:
     """Write the job record, enqueue the task, answer 202 with a Location header."""
+    digest = hashlib.sha256(json.dumps([kind, payload], sort_keys=True).encode()).hexdigest()
+    key = None
+    if idempotency_key is not None:
+        key = hashlib.sha256(f"{owner}\n{idempotency_key}".encode()).hexdigest()[:40]
+        if (found := earlier(store, request, response, kind, store.remember(key, None), digest)):
+            return found
     now = time.time()
     record: Record = {"id": uuid.uuid4().hex, "kind": kind, "owner": owner, "status": "queued",
                       "progress": 0.0, "error": None, "created_at": now, "updated_at": now,
                       "request": payload}
-    store.create(record)
+    if not store.create(record, limit=queue_limit):
+        raise HTTPException(status.HTTP_503_SERVICE_UNAVAILABLE,
+                            f"the queue is full ({queue_limit} jobs queued or running); "
+                            "retry later", headers={"Retry-After": str(QUEUE_FULL_RETRY_S)})
+    if key is not None:
+        stored = store.remember(key, f"{record['id']} {digest}")
+        if stored != f"{record['id']} {digest}":  # a concurrent duplicate came first
+            store.transition(record["id"], ACTIVE, status="cancelled")
+            return earlier(store, request, response, kind, stored, digest)  # type: ignore[return-value]
     try:
         task_id = queue.send(task, [record["id"], payload])
     except QueueUnavailable as exc:
@@ -43,14 +91,12 @@ def submit(request: Request, response: Response, store: JobStore, queue: TaskQue
         raise HTTPException(status.HTTP_503_SERVICE_UNAVAILABLE,
                             "the task queue is not reachable") from exc
     store.transition(record["id"], None, task_id=task_id)
-    job_links = links(request, kind, record["id"])
-    response.headers["Location"] = job_links.self
-    return JobAccepted(id=record["id"], status="queued", links=job_links)
+    return accepted(request, response, kind, record["id"], "queued")
 
 
 def owned(store: JobStore, job_id: str, kind: str, owner: str | None) -> Record:
     """The job record, or 404 if unknown, of another kind, or another key's."""
-    record = store.get(job_id) if job_id.isalnum() else None
+    record = store.get(job_id) if JOB_ID.fullmatch(job_id) else None
     if record is None or record.get("kind") != kind or record.get("owner") != owner:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no {kind.replace('_', ' ')} {job_id}")
     return record

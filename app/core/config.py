@@ -45,7 +45,12 @@ class Settings(BaseSettings):
     mapping_timeout_s: float = Field(120.0, gt=0)
     progress_interval_s: float = Field(0.5, ge=0)
     worker_heartbeat_s: float = Field(2.0, gt=0)
-    worker_alive_s: float = Field(10.0, gt=0)
+    worker_alive_s: float = Field(10.0, gt=0)  # also: a running job's worker silent this long is dead
+    worker_store_retry_s: float = Field(60.0, ge=0)  # workers ride out a Redis restart this long
+    queue_limit: int = Field(1000, ge=0)  # queued + running jobs; 0: unbounded
+    rate_limit_per_minute: int = Field(0, ge=0)  # /v1 requests per API key (or client); 0: off
+    max_body_bytes: int = Field(32 * 2**20, ge=1024)  # a 10^6-point measured profile fits
+    cors_origins: str = ""  # comma-separated origins allowed by CORS; empty: CORS off
     examples_dir: Path = Path(__file__).resolve().parents[2] / "examples"
 
     @property
@@ -55,6 +60,10 @@ class Settings(BaseSettings):
     @property
     def api_key_list(self) -> list[str]:
         return [k.strip() for k in self.api_keys.split(",") if k.strip()]
+
+    @property
+    def cors_origin_list(self) -> list[str]:
+        return [o.strip() for o in self.cors_origins.split(",") if o.strip()]
 
     @property
     def visibility_timeout_s(self) -> int:

@@ -242,6 +242,6 @@ def test_an_unreachable_job_store_is_503_not_500(client):
     from app.main import app
 
     app.dependency_overrides[get_store] = lambda: RedisJobStore("redis://127.0.0.1:1/0", 60)
-    answer = client.get("/v1/simulations/0123abcd")
+    answer = client.get("/v1/simulations/" + "0123abcd" * 4)
     assert answer.status_code == 503 and answer.headers["Retry-After"] == "5"
     assert client.post("/v1/simulations", json=PIER_10MM).status_code == 503

@@ -5,7 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter, Request, Response
 
 from app.api import jobs
-from app.api.deps import OwnerDep, QueueDep, StoreDep
+from app.api.deps import OwnerDep, QueueDep, SettingsDep, StoreDep
 from app.queue import SIMULATE
 from worker.schemas import JobAccepted, ScenarioIn, scenario_payload
 
@@ -14,10 +14,12 @@ router = APIRouter(prefix="/simulations", tags=["simulations"])
 
 @router.post("", status_code=202, response_model=JobAccepted)
 def submit_simulation(scenario: ScenarioIn, request: Request, response: Response,
-                      store: StoreDep, queue: QueueDep, owner: OwnerDep) -> JobAccepted:
+                      store: StoreDep, queue: QueueDep, owner: OwnerDep,
+                      settings: SettingsDep, idempotency_key: jobs.IdempotencyKey = None) -> JobAccepted:
     """Queue one simulation (SPEC 3.1 scenario); 202 with the job's links."""
     return jobs.submit(request, response, store, queue, kind="simulation", task=SIMULATE,
-                       payload=scenario_payload(scenario), owner=owner)
+                       payload=scenario_payload(scenario), owner=owner,
+                       queue_limit=settings.queue_limit, idempotency_key=idempotency_key)
 
 
 jobs.add_job_routes(router, "simulation")

@@ -5,7 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter, Request, Response
 
 from app.api import jobs
-from app.api.deps import OwnerDep, QueueDep, StoreDep
+from app.api.deps import OwnerDep, QueueDep, SettingsDep, StoreDep
 from app.queue import THRESHOLD_SEARCH
 from worker.schemas import JobAccepted, ThresholdSearchIn, scenario_payload
 
@@ -14,11 +14,13 @@ router = APIRouter(prefix="/threshold-searches", tags=["threshold searches"])
 
 @router.post("", status_code=202, response_model=JobAccepted)
 def submit_threshold_search(search: ThresholdSearchIn, request: Request, response: Response,
-                            store: StoreDep, queue: QueueDep, owner: OwnerDep) -> JobAccepted:
+                            store: StoreDep, queue: QueueDep, owner: OwnerDep,
+                            settings: SettingsDep, idempotency_key: jobs.IdempotencyKey = None) -> JobAccepted:
     """Queue a search; its status shows progress = runs done / runs planned and the rows
     done so far under ``partial.rows``."""
     return jobs.submit(request, response, store, queue, kind="threshold_search",
-                       task=THRESHOLD_SEARCH, payload=scenario_payload(search), owner=owner)
+                       task=THRESHOLD_SEARCH, payload=scenario_payload(search), owner=owner,
+                       queue_limit=settings.queue_limit, idempotency_key=idempotency_key)
 
 
 jobs.add_job_routes(router, "threshold_search")
