@@ -42,6 +42,13 @@ NEWTON_TOL_M = 1e-14  # contact-compression step below which Newton has converge
 NEWTON_MAX_ITER = 40
 BLOCK_NODES = 32  # rail nodes whose K_eff^-1 columns are computed together (one multi-RHS solve)
 _gemv = la.get_blas_funcs("gemv", dtype=np.float64)
+_gemm = la.get_blas_funcs("gemm", dtype=np.float64)
+try:  # optional: CHOLMOD through scikit-sparse (extra "fast"); the LAPACK/SuperLU paths remain
+    from sksparse.cholmod import CholmodError as _CholmodError
+    from sksparse.cholmod import cholesky as _cholesky
+    _CHOLMOD_ERRORS: tuple[type[Exception], ...] = (_CholmodError,)
+except ImportError:  # pragma: no cover - depends on the installation
+    _cholesky, _CHOLMOD_ERRORS = None, ()
 _gesv = la.get_lapack_funcs("gesv", dtype=np.float64)
 
 
@@ -142,11 +149,15 @@ class History:
 class Factor:
     """Cholesky-type factor of an SPD sparse matrix; ``solve`` takes (n,) or (n, k).
 
-    method ``banded``: reverse Cuthill-McKee, then LAPACK banded Cholesky
-    (dpbtrf / dpbtrs). ``splu``: SuperLU with a symmetric minimum-degree
-    ordering and diagonal pivoting (symmetric mode). ``auto`` picks ``banded``
-    when the RCM band is narrow enough that its factor is not much larger
-    than SuperLU's (measured in bench/bench_dynamics.py).
+    method ``cholmod``: CHOLMOD's simplicial LDL^T with its AMD ordering
+    (scikit-sparse, the optional extra ``fast``). ``banded``: reverse
+    Cuthill-McKee, then LAPACK banded Cholesky (dpbtrf / dpbtrs). ``splu``:
+    SuperLU with a symmetric minimum-degree ordering and diagonal pivoting
+    (symmetric mode). ``auto`` picks ``cholmod`` when it is installed (on the
+    default model 1.8x faster than ``banded`` for one right-hand side and 4-5x
+    faster per column for blocks of 4-16, bench/RESULTS.md), else ``banded``
+    when the RCM band is narrow enough that its factor is not much larger than
+    SuperLU's, else ``splu``.
     """
 
     def __init__(self, A: sp.sparray, method: str = "auto") -> None:
@@ -156,10 +167,13 @@ class Factor:
         coo = A[perm][:, perm].tocoo()
         bw = int(np.max(np.abs(coo.row - coo.col))) if coo.nnz else 0
         if method == "auto":
-            method = "banded" if bw * self.n <= 40 * A.nnz + 64 * self.n else "splu"
+            method = "cholmod" if _cholesky is not None else (
+                "banded" if bw * self.n <= 40 * A.nnz + 64 * self.n else "splu")
         self.method, self.bandwidth = method, bw
         try:
-            if method == "banded":
+            if method == "cholmod":
+                self._init_cholmod(A)
+            elif method == "banded":
                 self._init_banded(coo, perm, bw)
             elif method == "splu":
                 self._lu = spla.splu(sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A",
@@ -167,8 +181,14 @@ class Factor:
                 self.factor_nnz = int(self._lu.L.nnz + self._lu.U.nnz)
             else:
                 raise InvalidModelError(f"unknown factorisation {method!r}")
-        except (la.LinAlgError, RuntimeError) as err:
+        except (la.LinAlgError, RuntimeError, *_CHOLMOD_ERRORS) as err:
             raise SingularSystemError(f"effective stiffness not factorisable: {err}") from err
+
+    def _init_cholmod(self, A: sp.csr_array) -> None:
+        if _cholesky is None:
+            raise InvalidModelError("factorisation 'cholmod' needs scikit-sparse (extra 'fast')")
+        self._chol = _cholesky(sp.csc_matrix(A), mode="simplicial")  # AMD ordering, LDL^T
+        self.factor_nnz = int(self._chol.L().nnz)
 
     def _init_banded(self, coo: sp.coo_array, perm: NDArray[np.int64], bw: int) -> None:
         upper = coo.row <= coo.col
@@ -181,12 +201,16 @@ class Factor:
         self.factor_nnz = int((bw + 1) * self.n)
 
     def solve(self, b: NDArray[np.float64]) -> NDArray[np.float64]:
+        """x = A^-1 b for b (n,) or (n, k); a block comes back column-major (Fortran order)."""
+        if self.method == "cholmod":
+            return np.asfortranarray(self._chol.solve_A(b))
         if self.method == "splu":
-            return self._lu.solve(b)
-        x, info = self._pbtrs(self._cb, b[self._perm], lower=0)
+            return np.asfortranarray(self._lu.solve(b))
+        pb = np.asfortranarray(np.take(b, self._perm, axis=0))  # LAPACK wants columns contiguous
+        x, info = self._pbtrs(self._cb, pb, lower=0, overwrite_b=True)
         if info != 0:
             raise SingularSystemError(f"banded solve failed (LAPACK info {info})")
-        return x[self._iperm]
+        return np.asfortranarray(np.take(x, self._iperm, axis=0))
 
 
 class _ContactCoupler:
@@ -258,39 +282,68 @@ class _ContactCoupler:
         wheel = self.wheel_rows[self.wheel_index[step]][:, self.wheel_col[step]]
         return F + wheel  # the wheel coefficient is +1; rail-wheel blocks of K_eff^-1 vanish
 
-    def correct(self, step: int, u: NDArray[np.float64], force: NDArray[np.float64]) -> None:
-        """u -= sum_i P_i K_eff^-1 c_i^T, in place (rank-m update)."""
+    def influence(self, step: int, out: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(n, m) columns K_eff^-1 c_i^T of this time level, written into ``out`` (column-major)."""
         coeff = self.path.coeff[step]
+        out.fill(0.0)
+        out[self.support] = self.wheel_rows[self.wheel_index[step]].T  # wheel coefficient +1
         for i, r0 in enumerate(self.row0[step]):
-            _gemv(-force[i], self.buf[r0:r0 + 4].T, coeff[i, :4], 1.0, u, overwrite_y=True)
-        u[self.support] -= force @ self.wheel_rows[self.wheel_index[step]]
+            _gemv(1.0, self.buf[r0:r0 + 4].T, coeff[i, :4], 1.0, out[:, i], overwrite_y=True)
+        return out
+
+
+def _residual(dz: NDArray, F: NDArray, G: float, d0: NDArray) -> NDArray:
+    """g = dz + P(dz) F^T - d0 for every run, (k, m); F is shared by the runs."""
+    g = hertz_force(dz, G) @ F.T
+    g += dz
+    g -= d0
+    return g
+
+
+def _solve_small(J: NDArray, b: NDArray) -> tuple[NDArray, bool]:
+    """x (k, m) with J[i] x[i] = b[i] for J (k, m, m); one LAPACK call when k = 1."""
+    if J.shape[0] == 1:  # the usual single run: skip numpy's stacked-solve overhead
+        _, _, x, info = _gesv(J[0], b[0])
+        return x[None, :], info != 0
+    try:
+        return np.linalg.solve(J, b[:, :, None])[:, :, 0], False
+    except np.linalg.LinAlgError:
+        return b, True
 
 
 def _solve_contacts(d0: NDArray, F: NDArray, G: float, dz0: NDArray, t: float,
-                    step: int) -> tuple[NDArray, int]:
-    """Newton with backtracking on g(dz) = dz + F P(dz) - d0 = 0 (m unknowns).
+                    step: int) -> tuple[NDArray, NDArray]:
+    """Newton with backtracking on g(dz) = dz + F P(dz) - d0 = 0, each run on its own.
 
-    Converged when |g| <= NEWTON_TOL_M: g is in metres of compression, and the
-    Jacobian I + F dP/dz has real eigenvalues >= 1, so the error in dz is of the order of |g|.
+    d0, dz0 : (R, m) free compressions and predictor of R runs; F : (m, m) shared.
+    Returns dz (R, m) and the Newton iterations of each run (R,). A run is
+    converged when |g| <= NEWTON_TOL_M (g in metres of compression; the
+    Jacobian I + F dP/dz has real eigenvalues >= 1, so the error in dz is of
+    the order of |g|) and is then left alone while the others go on.
     """
-    dz = dz0
-    eye = np.eye(d0.size)
-    g = dz + F @ hertz_force(dz, G) - d0
-    for it in range(NEWTON_MAX_ITER + 1):
-        norm0 = np.max(np.abs(g))
-        if norm0 <= NEWTON_TOL_M:
-            return dz, it
-        _, _, delta, info = _gesv(eye + F * hertz_stiffness(dz, G)[None, :], -g)
-        if info != 0:
+    dz = dz0.copy()
+    g = _residual(dz, F, G, d0)
+    iterations = np.zeros(d0.shape[0], dtype=np.int64)
+    eye = np.eye(d0.shape[1])
+    for _ in range(NEWTON_MAX_ITER + 1):
+        norm0 = np.max(np.abs(g), axis=1)
+        live = np.flatnonzero(norm0 > NEWTON_TOL_M)
+        if live.size == 0:
+            return dz, iterations
+        J = eye + F[None, :, :] * hertz_stiffness(dz[live], G)[:, None, :]
+        delta, singular = _solve_small(J, -g[live])
+        if singular:
             raise ConvergenceError(f"singular contact Jacobian at t = {t:.6f} s (step {step})")
-        lam = 1.0
+        lam = np.ones(live.size)
         while True:
-            trial = dz + lam * delta
-            g_trial = trial + F @ hertz_force(trial, G) - d0
-            if np.max(np.abs(g_trial)) < norm0 or lam < 1e-6:
+            trial = dz[live] + lam[:, None] * delta
+            g_trial = _residual(trial, F, G, d0[live])
+            worse = (np.max(np.abs(g_trial), axis=1) >= norm0[live]) & (lam >= 1e-6)
+            if not worse.any():
                 break
-            lam *= 0.5
-        dz, g = trial, g_trial
+            lam[worse] *= 0.5
+        dz[live], g[live] = trial, g_trial
+        iterations[live] += 1
     raise ConvergenceError(f"wheel-rail contact Newton did not converge at t = {t:.6f} s "
                            f"(step {step})")
 
@@ -406,21 +459,27 @@ class RunInput:
 
 
 class StepBase:
-    """Newmark bookkeeping shared by the fast and the reference integrator.
+    """Newmark bookkeeping shared by the fast, the batched and the reference integrator.
 
     The effective load ``f + M (a0 u + a2 v + a3 a) + C (a1 u + a4 v + a5 a)``
-    is one sparse product of ``[M C]`` with a stacked work vector.
+    is one sparse product of ``[M C]`` with a stacked work array. States are
+    (n,) for one run or (n, R) column-major for R runs of the same system;
+    work arrays are allocated once.
     """
 
-    def __init__(self, run: RunInput) -> None:
+    def __init__(self, run: RunInput, n_runs: int | None = None) -> None:
         self.run = run
         self.a = run.scheme.coefficients(run.dt_s)
         self.n, self.f = run.system.n_dof, run.system.f_N
         self.MC = sp.csr_array(sp.hstack([run.system.M, run.system.C], format="csr"))
-        self.work = np.zeros(2 * self.n)
-        self.tmp = np.zeros(self.n)
+        shape = (2 * self.n,) if n_runs is None else (2 * self.n, n_runs)
+        self.work = np.zeros(shape, order="F")
+        self.tmp = np.zeros((self.n, *shape[1:]), order="F")
+        self.tmp2 = np.zeros_like(self.tmp, order="F")
 
-    def rhs(self, u: NDArray, v: NDArray, acc: NDArray, step: int) -> NDArray:
+    def rhs(self, u: NDArray, v: NDArray, acc: NDArray, step: int,
+            forces: list[MovingForces | None] | None = None) -> NDArray:
+        """Effective load (n,) or (n, R); ``forces`` per run (default: the run's own)."""
         a, n, w, tmp = self.a, self.n, self.work, self.tmp
         for k, (cu, cv, ca) in enumerate(((a[0], a[2], a[3]), (a[1], a[4], a[5]))):
             part = w[k * n:(k + 1) * n]
@@ -428,24 +487,123 @@ class StepBase:
             part += np.multiply(v, cv, out=tmp)
             if ca != 0.0:  # a5 = 0 for average acceleration
                 part += np.multiply(acc, ca, out=tmp)
-        r = self.MC @ w
-        r += self.f
-        if self.run.forces is not None:
-            self.run.forces.add_to(step, r)
+        r = np.asfortranarray(self.MC @ w)
+        r += self.f if r.ndim == 1 else self.f[:, None]
+        if forces is None:
+            forces = [self.run.forces]
+        for j, f in enumerate(forces):
+            if f is not None:
+                f.add_to(step, r if r.ndim == 1 else r[:, j])
         return r
+
+    def advance(self, u_new: NDArray, u: NDArray, v: NDArray, acc: NDArray) -> None:
+        """Velocity and acceleration at the new time level, written into ``v`` and ``acc``."""
+        a, new, tmp = self.a, self.tmp2, self.tmp
+        np.subtract(u_new, u, out=new)
+        new *= a[0]
+        new -= np.multiply(v, a[2], out=tmp)
+        new -= np.multiply(acc, a[3], out=tmp)
+        v += np.multiply(acc, a[6], out=tmp)
+        v += np.multiply(new, a[7], out=tmp)
+        acc[...] = new
 
     def update(self, u_new: NDArray, u: NDArray, v: NDArray, acc: NDArray
                ) -> tuple[NDArray, NDArray]:
         """Velocity and acceleration at the new time level (new arrays; inputs untouched)."""
-        a = self.a
-        acc_new = np.subtract(u_new, u)
-        acc_new *= a[0]
-        acc_new -= np.multiply(v, a[2], out=self.tmp)
-        acc_new -= np.multiply(acc, a[3], out=self.tmp)
-        v_new = np.multiply(acc, a[6])
-        v_new += v
-        v_new += np.multiply(acc_new, a[7], out=self.tmp)
+        v_new, acc_new = v.copy(), acc.copy()
+        self.advance(u_new, u, v_new, acc_new)
         return v_new, acc_new
+
+
+def _check_batch(runs: list[RunInput]) -> None:
+    """Runs stepped together must share the system, time grid, scheme and contact geometry."""
+    first = runs[0]
+    for run in runs[1:]:
+        same = (run.system is first.system and run.dt_s == first.dt_s
+                and run.n_steps == first.n_steps and run.scheme == first.scheme
+                and (run.contacts is None) == (first.contacts is None))
+        if same and first.contacts is not None:
+            same = (np.array_equal(run.contacts.dofs, first.contacts.dofs)
+                    and np.array_equal(run.contacts.coeff, first.contacts.coeff)
+                    and run.contacts.hertz_G == first.contacts.hertz_G)
+        if not same:
+            raise InvalidModelError("runs stepped together must share the system, dt, steps, "
+                                    "scheme and contact geometry (group them first)")
+
+
+def integrate_batch(runs: list[RunInput], progress: Callable[[float], None] | None = None,
+                    factor: Factor | None = None, method: str = "auto") -> list[History]:
+    """Fixed-factor Newmark of R runs stepped together with one factor of K_eff.
+
+    Parameters
+    ----------
+    runs : R runs sharing one :class:`LinearSystem` object, ``dt_s``, ``n_steps``,
+        scheme and contact geometry (contact DOFs and shape-function weights: the same
+        vehicle, speed and start). Start states, irregularities (``contacts.irregularity_m``),
+        moving forces and recordings may differ per run.
+    progress : fraction done, reported through the first run's recorder.
+    factor : a factor of K_eff to reuse; ``method`` chooses one otherwise.
+
+    Returns
+    -------
+    One :class:`History` per run, in order. Per step: one solve with an (n, R) block, each
+    run's own contact Newton vectorised over wheels and runs with the shared flexibility
+    F (m, m), and the rank-m update ``U -= Z P^T`` with Z (n, m) the influence columns.
+    """
+    if not runs:
+        return []
+    _check_batch(runs)
+    first, R = runs[0], len(runs)
+    stepper = StepBase(first, R)
+    n, path = first.system.n_dof, first.contacts
+    if factor is None:
+        factor = Factor(first.system.effective_stiffness(first.scheme, first.dt_s), method)
+    recs = [Recorder(r.n_steps, r.dt_s, r.contacts, r.recording, progress if j == 0 else None)
+            for j, r in enumerate(runs)]
+    starts = [r.start() for r in runs]
+    u, v, acc = (np.asfortranarray(np.stack([s[k] for s in starts], axis=1)) for k in range(3))
+    for j, (rec, s) in enumerate(zip(recs, starts, strict=True)):
+        rec.store(0, u[:, j], acc[:, j], s[3])
+    coupler, newton, clock, solve_s = None, np.zeros(R, dtype=np.int64), time.perf_counter, 0.0
+    if path is not None:
+        if first.rail_dofs is None:
+            raise InvalidModelError("rail_dofs are needed to couple contacts")
+        coupler = _ContactCoupler(factor, n, first.rail_dofs, path)
+        irregularity = np.stack([r.contacts.irregularity_m for r in runs])  # (R, n_t, m)
+        dz = np.stack([s[3] for s in starts])
+        dz_1 = dz_2 = dz  # compressions one and two steps back
+        Z = np.zeros((n, path.n_contacts), order="F")
+    forces = [r.forces for r in runs]
+    for step in range(1, first.n_steps + 1):
+        t = step * first.dt_s
+        rhs = stepper.rhs(u, v, acc, step, forces)
+        t0 = clock()
+        u_new = factor.solve(rhs)
+        solve_s += clock() - t0
+        if coupler is not None:
+            d0 = np.einsum("ik,ikr->ri", path.coeff[step], u_new[path.dofs[step]])
+            d0 -= irregularity[:, step]
+            check_state(d0, t, step)
+            guess = 3.0 * (dz - dz_1) + dz_2  # quadratic predictor in time
+            dz_2, dz_1 = dz_1, dz
+            dz, its = _solve_contacts(d0, coupler.flexibility(step), path.hertz_G, guess, t, step)
+            newton += its
+            force = hertz_force(dz, path.hertz_G)  # (R, m)
+            u_new = _gemm(-1.0, coupler.influence(step, Z), force, 1.0, u_new, trans_b=True,
+                          overwrite_c=True)  # in place: u_new is column-major
+        if step % 100 == 0:
+            check_state(u_new, t, step)
+        stepper.advance(u_new, u, v, acc)
+        u = u_new
+        for j, rec in enumerate(recs):
+            rec.store(step, u[:, j], acc[:, j], dz[j] if coupler is not None else None)
+    check_state(u, first.n_steps * first.dt_s, first.n_steps)
+    counters = {"steps": first.n_steps, "solves": first.n_steps, "factorizations": 1,
+                "column_solves": coupler.column_solves if coupler else 0, "dofs": n,
+                "factorization": factor.method, "solve_s": solve_s, "batch": R}
+    return [rec.history(u[:, j].copy(), v[:, j].copy(),
+                        {**counters, "newton_iterations": int(newton[j])})
+            for j, rec in enumerate(recs)]
 
 
 def integrate_fast(run: RunInput, progress: Callable[[float], None] | None = None,
@@ -453,43 +611,6 @@ def integrate_fast(run: RunInput, progress: Callable[[float], None] | None = Non
     """Fixed-factor Newmark with low-rank Newton coupling of the wheel-rail contacts.
 
     ``factor`` may be passed in to reuse one factorisation of K_eff over runs
-    that share the model and the time step.
+    that share the model and the time step; a batch of one of :func:`integrate_batch`.
     """
-    stepper = StepBase(run)
-    n, path = run.system.n_dof, run.contacts
-    if factor is None:
-        factor = Factor(run.system.effective_stiffness(run.scheme, run.dt_s), method)
-    rec = Recorder(run.n_steps, run.dt_s, path, run.recording, progress)
-    u, v, acc, dz = run.start()
-    rec.store(0, u, acc, dz)
-    coupler = None
-    if path is not None:
-        if run.rail_dofs is None:
-            raise InvalidModelError("rail_dofs are needed to couple contacts")
-        coupler = _ContactCoupler(factor, n, run.rail_dofs, path)
-        dz_1 = dz_2 = dz  # compressions one and two steps back
-    newton, solve_s, clock = 0, 0.0, time.perf_counter
-    for step in range(1, run.n_steps + 1):
-        t = step * run.dt_s
-        r = stepper.rhs(u, v, acc, step)
-        t0 = clock()
-        u_new = factor.solve(r)
-        solve_s += clock() - t0
-        if coupler is not None:
-            d0 = path.compression(step, u_new)
-            check_state(d0, t, step)
-            guess = 3.0 * (dz - dz_1) + dz_2  # quadratic predictor in time
-            dz_2, dz_1 = dz_1, dz
-            dz, it = _solve_contacts(d0, coupler.flexibility(step), path.hertz_G, guess, t, step)
-            newton += it
-            coupler.correct(step, u_new, hertz_force(dz, path.hertz_G))
-        if step % 100 == 0:
-            check_state(u_new, t, step)
-        v, acc = stepper.update(u_new, u, v, acc)
-        u = u_new
-        rec.store(step, u, acc, dz)
-    check_state(u, run.n_steps * run.dt_s, run.n_steps)
-    counters = {"steps": run.n_steps, "newton_iterations": newton, "solves": run.n_steps,
-                "factorizations": 1, "column_solves": coupler.column_solves if coupler else 0,
-                "dofs": n, "factorization": factor.method, "solve_s": solve_s}
-    return rec.history(u, v, counters)
+    return integrate_batch([run], progress, factor, method)[0]

@@ -178,6 +178,30 @@ def static_start(model: CoupledModel, path: ContactPath, profile: Profile, geome
     return u, v, a
 
 
+def check_dynamics(newmark: str, geometry: RunGeometry, max_steps: int | None) -> None:
+    """Raise for an unknown Newmark scheme or a run longer than ``max_steps``."""
+    if newmark not in NEWMARK:
+        raise InvalidModelError(f"solver.newmark: one of {', '.join(NEWMARK)}",
+                                field="solver.newmark")
+    if max_steps is not None and geometry.n_steps > max_steps:
+        raise ResourceLimitError(f"{geometry.n_steps} steps exceed the limit of {max_steps}",
+                                 field="solver.max_steps")
+
+
+def run_input(model: CoupledModel, profile: Profile, geometry: RunGeometry, newmark: str,
+              field_every: int) -> RunInput:
+    """The integrator's input of one passage: contact path, recording, static start."""
+    s, train = model.structure, model.train
+    path = wheel_path(model, profile, geometry)
+    rail_w = s.rail.dofs[:, 0]
+    probes = np.concatenate([model.n_structure + train.carbody_dofs.ravel(), s.girder_midspan_dofs])
+    recording = Recording(probes.astype(np.int64), rail_w if field_every else rail_w[:0],
+                          max(field_every, 1), s.soil_surface_dofs.astype(np.int64))
+    u0, v0, a0 = static_start(model, path, profile, geometry)
+    return RunInput(model.system, geometry.dt_s, geometry.n_steps, u0, v0, a0, path, None,
+                    s.rail.dofs, recording, NEWMARK[newmark])
+
+
 def run_dynamics(model: CoupledModel, profile: Profile, geometry: RunGeometry, *,
                  newmark: str = "average_acceleration", field_every: int = 0,
                  integrator: str = "fast", factor: Factor | None = None,
@@ -187,32 +211,20 @@ def run_dynamics(model: CoupledModel, profile: Profile, geometry: RunGeometry, *
 
     field_every : record the rail displacement at every rail node every so many steps (0: off).
     """
-    if newmark not in NEWMARK:
-        raise InvalidModelError(f"solver.newmark: one of {', '.join(NEWMARK)}",
-                                field="solver.newmark")
-    if max_steps is not None and geometry.n_steps > max_steps:
-        raise ResourceLimitError(f"{geometry.n_steps} steps exceed the limit of {max_steps}",
-                                 field="solver.max_steps")
-    s, train = model.structure, model.train
-    path = wheel_path(model, profile, geometry)
-    rail_w = s.rail.dofs[:, 0]
-    probes = np.concatenate([model.n_structure + train.carbody_dofs.ravel(), s.girder_midspan_dofs])
-    recording = Recording(probes.astype(np.int64), rail_w if field_every else rail_w[:0],
-                          max(field_every, 1), s.soil_surface_dofs.astype(np.int64))
-    u0, v0, a0 = static_start(model, path, profile, geometry)
-    run = RunInput(model.system, geometry.dt_s, geometry.n_steps, u0, v0, a0, path, None,
-                   s.rail.dofs, recording, NEWMARK[newmark])
+    check_dynamics(newmark, geometry, max_steps)
+    run = run_input(model, profile, geometry, newmark, field_every)
     if integrator == "fast":
         hist = integrate_fast(run, progress, factor)
     elif integrator == "reference":
         hist = integrate_reference(run, progress)
     else:
         raise InvalidModelError(f"unknown integrator {integrator!r}")
-    return _result(model, geometry, hist, field_every)
+    return dynamic_result(model, geometry, hist, field_every)
 
 
-def _result(model: CoupledModel, geometry: RunGeometry, hist: History,
-            field_every: int) -> DynamicResult:
+def dynamic_result(model: CoupledModel, geometry: RunGeometry, hist: History,
+                   field_every: int) -> DynamicResult:
+    """The run's signals from the integrator's history."""
     train = model.train
     n_c = 2 * train.n_cars
     acc = np.zeros((hist.t_s.size, train.n_dof))
@@ -283,10 +295,13 @@ def time_histories(result: DynamicResult, decimate: int) -> dict[str, Any]:
     }
 
 
-def _scenario_profile(scenario: Scenario, structure: Structure, mapping: MappingResult) -> Profile:
+def scenario_profile(scenario: Scenario, structure: Structure, mapping: MappingResult) -> Profile:
     rail = structure.rail
     geometric = build_irregularity(scenario.irregularity, rail.x_min_m, rail.x_max_m - rail.x_min_m)
     return SumProfile((FunctionProfile(mapping.rail_irregularity_m), geometric))
+
+
+_scenario_profile = scenario_profile  # the name tools/validation_report.py uses
 
 
 def _settlement_profile(mapping: MappingResult) -> dict[str, Any]:
@@ -311,7 +326,7 @@ def prepare_run(scenario: Scenario) -> RunSetup:
     line_model = build_line_model(scenario.line, scenario.solver, extension_m=extension)
     mapping = solve_mapping(line_model, scenario.settlement)
     structure = line_model.structure(mapping.active)
-    return RunSetup(couple(structure, train), _scenario_profile(scenario, structure, mapping),
+    return RunSetup(couple(structure, train), scenario_profile(scenario, structure, mapping),
                     geometry, mapping)
 
 
@@ -319,29 +334,40 @@ def simulate(scenario: Scenario, progress: Callable[[float], None] | None = None
     """One coupled run of a scenario: the SPEC section 3.2 result as plain JSON."""
     started = time.perf_counter()
     setup = prepare_run(scenario)
+    result = run_dynamics(setup.model, setup.profile, setup.geometry,
+                          newmark=scenario.solver.newmark, field_every=field_every(scenario),
+                          progress=progress, max_steps=scenario.solver.max_steps)
+    return answer(scenario, setup, result, time.perf_counter() - started)
+
+
+def field_every(scenario: Scenario) -> int:
+    """Rail field recording interval, steps (0: not recorded)."""
+    out = scenario.outputs
+    return max(1, out.decimate) if out.rail_space_time else 0
+
+
+def answer(scenario: Scenario, setup: RunSetup, result: DynamicResult, wall_s: float) -> dict:
+    """SPEC section 3.2 result of one run: verdict, outputs asked for, meta."""
     model, geometry, mapping, structure = (setup.model, setup.geometry, setup.mapping,
                                            setup.model.structure)
     out = scenario.outputs
-    result = run_dynamics(model, setup.profile, geometry, newmark=scenario.solver.newmark,
-                          field_every=max(1, out.decimate) if out.rail_space_time else 0,
-                          progress=progress, max_steps=scenario.solver.max_steps)
     verdict = assess(run_signals(result, geometry.speed_ms), overrides=scenario.limits)
-    answer: dict[str, Any] = {"scenario": to_dict(scenario), **verdict}
+    doc: dict[str, Any] = {"scenario": to_dict(scenario), **verdict}
     if out.time_histories:
-        answer["time_histories"] = time_histories(result, out.decimate)
-    answer["settlement_profile"] = _settlement_profile(mapping)
+        doc["time_histories"] = time_histories(result, out.decimate)
+    doc["settlement_profile"] = _settlement_profile(mapping)
     if out.s_transform:
         spectrum = decimated_s_transform(result.wheel_rail_force_N[0] * 1e-3, 1.0 / geometry.dt_s)
-        answer["s_transform"] = {"signal": "wheel_rail_force_kN of wheel 1", **spectrum}
+        doc["s_transform"] = {"signal": "wheel_rail_force_kN of wheel 1", **spectrum}
     if out.rail_space_time:
-        answer["rail_space_time"] = {"x_m": _rounded(result.rail_field_x_m, digits=4),
+        doc["rail_space_time"] = {"x_m": _rounded(result.rail_field_x_m, digits=4),
                                      "t_s": _rounded(result.rail_field_t_s, digits=7),
                                      "rail_mm": _rounded(result.rail_field_m, 1e3, 5)}
     counters = result.history.counters
-    answer["meta"] = {"solver_version": solver.__version__, "steps": int(counters["steps"]),
-                      "dofs": int(model.system.n_dof), "wall_s": time.perf_counter() - started,
+    doc["meta"] = {"solver_version": solver.__version__, "steps": int(counters["steps"]),
+                      "dofs": int(model.system.n_dof), "wall_s": wall_s,
                       "dynamics_wall_s": counters["wall_s"],
                       "newton_iterations": int(counters["newton_iterations"]),
                       "factorization": counters.get("factorization", ""),
                       "structure": dict(structure.info)}
-    return answer
+    return doc

@@ -1,0 +1,90 @@
+"""Runs stepped together with one factor equal the same runs one at a time."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from solver.batch import model_key, plan_groups, simulate_batch
+from solver.errors import InvalidModelError
+from solver.integrate import Factor, integrate_batch, integrate_fast
+from solver.irregularity import HarmonicProfile
+from solver.scenario import scenario_from_dict
+from solver.simulate import RunGeometry, prepare_run, run_input, simulate
+
+SHORT = {"run": {"start_m": 20.0, "distance_m": 4.0}, "outputs": {"time_histories": False}}
+
+
+def _scenario(**over):
+    data = {**SHORT, **over}
+    return scenario_from_dict(data)
+
+
+@pytest.fixture(scope="module")
+def default_setup():
+    return prepare_run(_scenario())
+
+
+def _runs(setup, profiles):
+    return [run_input(setup.model, p, setup.geometry, "average_acceleration", 0) for p in profiles]
+
+
+def test_batched_forces_equal_one_at_a_time(default_setup):
+    s = default_setup
+    profiles = [s.profile, HarmonicProfile(2.0, 1e-3), HarmonicProfile(0.7, 3e-4),
+                HarmonicProfile(5.0, 2e-3)]  # smooth, and three rough profiles that differ
+    runs = _runs(s, profiles)
+    factor = Factor(s.model.system.effective_stiffness(runs[0].scheme, runs[0].dt_s))
+    batch = integrate_batch(runs, factor=factor)
+    single = [integrate_fast(r, factor=factor) for r in runs]
+    forces = [h.contact_force_N for h in single]
+    assert min(np.ptp(f) for f in forces[1:]) > 2e3  # the runs really differ ...
+    assert np.max(np.abs(forces[1] - forces[2])) > 1e3
+    for b, o in zip(batch, single, strict=True):
+        scale = np.max(np.abs(o.contact_force_N))
+        assert np.max(np.abs(b.contact_force_N - o.contact_force_N)) <= 1e-10 * scale
+        # Newmark accelerations carry the rounding of u times a0 = 4 / dt^2 (~1e-8 m/s^2):
+        np.testing.assert_allclose(b.probe_a, o.probe_a, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(b.u_final, o.u_final, rtol=0, atol=1e-10)
+        assert b.counters["newton_iterations"] == o.counters["newton_iterations"]
+    assert batch[0].counters["batch"] == 4 and single[0].counters["batch"] == 1
+
+
+def test_runs_that_do_not_share_the_model_are_refused(default_setup):
+    s = default_setup
+    other = RunGeometry(s.geometry.x_front_start_m + 1.0, 1, s.geometry.speed_ms,
+                        s.geometry.distance_m, s.geometry.dt_s)
+    runs = [run_input(s.model, s.profile, g, "average_acceleration", 0)
+            for g in (s.geometry, other)]
+    with pytest.raises(InvalidModelError, match="share"):
+        integrate_batch(runs)
+
+
+def test_groups_follow_the_model_and_the_interlayer_active_set():
+    pier = [_scenario(settlement={"kind": "pier", "pier": 3, "amplitude_mm": a})
+            for a in (0.0, 1.0, 40.0)]
+    faster = _scenario(speed_kmh=300.0, settlement={"kind": "pier", "pier": 3, "amplitude_mm": 1.0})
+    scenarios = [*pier, faster]
+    assert model_key(pier[0]) == model_key(pier[2]) != model_key(faster)
+    groups = plan_groups(scenarios)
+    active = [g.setups[0].mapping.separated_springs for g in groups]
+    # 0 and 1 mm separate no spring (one factor); 40 mm lifts the bearings off; other speed apart
+    assert [g.indices for g in groups] == [(0, 1), (2,), (3,)]
+    assert active[0] == 0 and active[1] > 0
+    assert groups[0].setups[0].model is groups[0].setups[1].model
+
+
+def test_simulate_batch_equals_simulate():
+    scenarios = [_scenario(settlement={"kind": "pier", "pier": 3, "amplitude_mm": a},
+                           irregularity={"kind": "psd", "spectrum": "china_hsr", "seed": seed})
+                 for a, seed in ((0.0, 1), (1.0, 2), (2.0, 3))]
+    batched = simulate_batch(scenarios)
+    for sc, b in zip(scenarios, batched, strict=True):
+        one = simulate(sc)
+        assert b["meta"]["batch"] == 3
+        for key, rel in (("wheel_rail_force_max_kN", 1e-10), ("wheel_load_reduction_rate_max",
+                         1e-10), ("carbody_acc_max_ms2", 1e-6), ("sperling_index", 1e-6)):
+            assert b["summary"][key] == pytest.approx(one["summary"][key], rel=rel)  # see above
+        assert b["summary"]["governing"] == one["summary"]["governing"]
+    values = [b["summary"]["wheel_rail_force_max_kN"] for b in batched]
+    assert len(set(values)) == 3
