@@ -45,7 +45,7 @@ class Settings(BaseSettings):
     mapping_timeout_s: float = Field(120.0, gt=0)
     progress_interval_s: float = Field(0.5, ge=0)
     worker_heartbeat_s: float = Field(2.0, gt=0)
-    worker_alive_s: float = Field(10.0, gt=0)  # also: a running job's worker silent this long is dead
+    worker_alive_s: float = Field(10.0, gt=0)  # silent this long: a worker is dead
     worker_store_retry_s: float = Field(60.0, ge=0)  # workers ride out a Redis restart this long
     queue_limit: int = Field(1000, ge=0)  # queued + running jobs; 0: unbounded
     rate_limit_per_minute: int = Field(0, ge=0)  # /v1 requests per API key (or client); 0: off

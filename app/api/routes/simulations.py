@@ -15,7 +15,8 @@ router = APIRouter(prefix="/simulations", tags=["simulations"])
 @router.post("", status_code=202, response_model=JobAccepted)
 def submit_simulation(scenario: ScenarioIn, request: Request, response: Response,
                       store: StoreDep, queue: QueueDep, owner: OwnerDep,
-                      settings: SettingsDep, idempotency_key: jobs.IdempotencyKey = None) -> JobAccepted:
+                      settings: SettingsDep,
+                      idempotency_key: jobs.IdempotencyKey = None) -> JobAccepted:
     """Queue one simulation (SPEC 3.1 scenario); 202 with the job's links."""
     return jobs.submit(request, response, store, queue, kind="simulation", task=SIMULATE,
                        payload=scenario_payload(scenario), owner=owner,

@@ -15,7 +15,8 @@ router = APIRouter(prefix="/threshold-searches", tags=["threshold searches"])
 @router.post("", status_code=202, response_model=JobAccepted)
 def submit_threshold_search(search: ThresholdSearchIn, request: Request, response: Response,
                             store: StoreDep, queue: QueueDep, owner: OwnerDep,
-                            settings: SettingsDep, idempotency_key: jobs.IdempotencyKey = None) -> JobAccepted:
+                            settings: SettingsDep,
+                            idempotency_key: jobs.IdempotencyKey = None) -> JobAccepted:
     """Queue a search; its status shows progress = runs done / runs planned and the rows
     done so far under ``partial.rows``."""
     return jobs.submit(request, response, store, queue, kind="threshold_search",
