@@ -351,7 +351,7 @@ def hanging_track(name: str, body: dict[str, Any], solver_overrides: dict[str, A
     for label, active in (("removed", mapping.active), ("kept", None)):
         structure = line_model.structure(active)
         result = sim.run_dynamics(sim.couple(structure, train),
-                                  sim._scenario_profile(sc, structure, mapping), geometry)
+                                  sim.scenario_profile(sc, structure, mapping), geometry)
         out[label] = assess(sim.run_signals(result, geometry.speed_ms),
                             overrides=sc.limits)["summary"]
     return out
