@@ -367,7 +367,7 @@ def section_hanging(run: Runner) -> list[str]:
             f"The mapping separates {res['separated_springs']} of {res['n_springs']} springs. "
             "SPEC 2.2 keeps them removed in the dynamic run (a step beyond the seed); the seed "
             "keeps the structure intact and feeds only the rail deformation. In a linear model a "
-            "removed spring never re-closes, so the track over the gap hangs on the rail alone "
+            "removed spring never re-closes, so where the track lifted off it stays unsupported "
             "under the wheels:", "",
             *table(["index", "separated springs removed (default)", "all springs kept (seed)"],
                    [[k, res["removed"][k], res["kept"][k]] for k in keys]), ""]
@@ -388,6 +388,35 @@ DIFFERENCES = """## 7. Why our numbers differ from the seed's
   peaks of unfiltered signals; the seed does not state its filtering either.
 - **Q/P.** The derailment coefficient needs lateral dynamics and is not computed.
 """
+
+
+def section_summary(run: Runner, full: bool) -> list[str]:
+    """The seed's headline statements beside ours (cases already run by the sections)."""
+    und = run.scenario("seed_undisturbed_350kmh")["summary"]
+    p15 = run.scenario("seed_fig12_pier6_15mm_350kmh")["summary"]
+    p25 = run.scenario("seed_fig12_pier6_25mm_350kmh")["summary"]
+    search = run.search("threshold_search_fig11" if full else "threshold_search_pier6_350kmh")
+    pier350 = next(r for r in search["rows"] if r["kind"] == "pier" and r["speed_kmh"] == 350
+                   and r["transition_length_m"] == 20)
+    bend = [run.scenario(n)["summary"]["carbody_acc_max_ms2"] for n in (
+        "seed_fig19a_bending_18mm_250kmh", "seed_fig19a_bending_18mm_300kmh",
+        "seed_fig19a_bending_18mm_350kmh", "seed_fig20_bending_19mm_350kmh")]
+    with_s = band_share(s_transform_of(run.scenario("seed_fig16a_pier6_20mm_irregular_350kmh")),
+                        250, 500)
+    without = band_share(s_transform_of(
+        run.scenario("seed_fig16b_no_settlement_irregular_350kmh")), 250, 500)
+    rows = [
+        ["peak rail displacement, undisturbed, 350 km/h", "1.3 mm",
+         f"{und['rail_displacement_max_mm']:.2f} mm"],
+        ["pier 6 threshold at 350 km/h (20 m transition)", "28 mm",
+         f"{pier350['threshold_mm']} mm ({pier350['governing']})"],
+        ["wheel-load peak, pier 6 15 → 25 mm", "+5 to +10 %",
+         pct(p25["wheel_rail_force_max_kN"], p15["wheel_rail_force_max_kN"])],
+        ["car body in the bending cases", "< 0.13 g (1.27 m/s²)", f"max {max(bend):.2f} m/s²"],
+        ["250–500 Hz share of the force's S-transform energy, with / without settlement",
+         "excited by settlement", f"{with_s:.3f} / {without:.3f}"],
+    ]
+    return ["## Summary against the seed", "", *table(["statement", "seed", "ours"], rows), ""]
 
 
 def _or_missing(title: str, make) -> list[str]:
@@ -423,6 +452,7 @@ def main(argv: list[str] | None = None) -> int:
                 ("6. Settlement thresholds", lambda: section_thresholds(run, fig, args.full)),
                 ("6b. Separated springs", lambda: section_hanging(run))]
     body = [line for title, make in sections for line in _or_missing(title, make)]
+    body = _or_missing("Summary against the seed", lambda: section_summary(run, args.full)) + body
     body.append(DIFFERENCES)
     flags = (" --full" if args.full else "") + (" --coarse" if args.coarse else "")
     stamp = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
