@@ -272,7 +272,7 @@ def windowed_extremes(
     ----------
     values : (n_rows, n_t) signal rows.
     window_samples : window length in samples (None or >= n_t: one window, the whole row);
-        windows slide by half a window.
+        windows slide by half a window, and the last one ends with the row.
     percentile : upper percentile (100 = max); the lower one is ``100 - percentile``.
 
     Returns
@@ -284,7 +284,10 @@ def windowed_extremes(
         windows = values[:, None, :]
     else:
         w = max(int(window_samples), 2)
-        windows = sliding_window_view(values, w, axis=-1)[:, :: max(w // 2, 1), :]
+        starts = np.arange(0, n_t - w + 1, max(w // 2, 1))
+        if starts[-1] != n_t - w:  # a last window flush with the end: no tail left unseen
+            starts = np.append(starts, n_t - w)
+        windows = sliding_window_view(values, w, axis=-1)[:, starts, :]
     high = np.percentile(windows, percentile, axis=-1).max(axis=-1)
     low = np.percentile(windows, 100.0 - percentile, axis=-1).min(axis=-1)
     return high, low

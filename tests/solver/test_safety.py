@@ -140,6 +140,14 @@ def test_gbt5599_2_m_window_percentile_ignores_a_one_sample_spike():
     assert gb == pytest.approx(1.0 - 0.0015 * (n_w - 1), abs=1e-9)
 
 
+def test_gbt5599_windows_reach_the_end_of_the_record():
+    t = np.arange(0.0, 2.0, 1 / FS)
+    force = np.full((4, t.size), P0)
+    force[1, -15:] = 0.3 * P0  # the last 15 samples lie beyond the last half-step window
+    s = assess(make_signals(force), "GB/T5599-2019")["summary"]
+    assert s["wheel_load_reduction_rate_max"] > 0.69
+
+
 def test_gbt5599_limit_depends_on_speed():
     assert resolve_standard("GB/T5599-2019", None, 150.0)[1]["wheel_load_reduction_rate"] == 0.65
     assert resolve_standard("GB/T5599-2019", None, 350.0)[1]["wheel_load_reduction_rate"] == 0.80
