@@ -8,8 +8,12 @@ the names; SPEC section 3.1 is the contract.
 
 This module imports neither the solver nor SciPy: the API validates with it.
 Bounds are the service's acceptance envelope (assumption: physically sensible
-ranges for high-speed lines), not physics limits; the solver still checks
-consistency (e.g. a pier index beyond the abutment).
+ranges for high-speed lines), not physics limits. Inputs that make no physical
+sense are refused at the door too, each naming its field (:func:`check_scenario`):
+a zero or negative stiffness, mass or length; a pier beyond the abutment; a time
+step too coarse for the requested band or so fine that the run exceeds its step
+budget; a model over its DOF or output-memory budget; a searched settlement over
+the search bound. The solver still checks everything again.
 """
 
 from __future__ import annotations
@@ -21,6 +25,10 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validat
 from pydantic_core import PydanticCustomError
 
 Number = Annotated[float, Field(allow_inf_nan=False)]
+SPERLING_TOP_HZ = 40.0  # REFERENCE section 5: Sperling components 0.5-40 Hz
+FASTENER_SPACING_M = 0.63  # REFERENCE section 2 (solver.materials default): a rail node a bay
+MAX_OUTPUT_BYTES = 2**30  # assumption: 1 GiB of recorded histories a run, float64
+HISTORY_CHANNELS_PER_CAR = 16  # assumption: a lower bound of the signals recorded per car
 NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 Point = Annotated[list[Number], Field(min_length=2, max_length=2)]  # [x_m, mm]
 Speed = Annotated[float, Field(ge=1, le=500, allow_inf_nan=False)]  # km/h
@@ -57,9 +65,27 @@ def _require(model: BaseModel, names: tuple[str, ...]) -> None:
             )
 
 
+def bad(field: str, message: str) -> PydanticCustomError:
+    """A 422 error naming ``field`` (a dotted path, relative to the request body)."""
+    return PydanticCustomError("physics", message, {"field": field})
+
+
+def _positive_params(where: str) -> Any:
+    """Parameters by name: damping, gaps and ratios may be zero, everything else (stiffness,
+    mass, inertia, lengths, moduli) must be positive."""
+    def check(params: dict[str, float]) -> dict[str, float]:
+        for name, value in params.items():
+            if value <= 0 and not any(w in name for w in ("damping", "gap", "ratio")):
+                raise bad(f"{where}.{name}", "must be positive")
+        return params
+
+    return AfterValidator(check)
+
+
 class VehicleIn(Strict):
     preset: str | None = Field("CRH380A", max_length=64)  # seed section 4: CRH380A
-    params: dict[str, NonNegative] = Field(default_factory=dict)
+    params: Annotated[dict[str, NonNegative], _positive_params("vehicle.params")] = Field(
+        default_factory=dict)
 
     @model_validator(mode="after")
     def _complete(self) -> VehicleIn:
@@ -88,14 +114,16 @@ class LineIn(Strict):
     transition: TransitionIn = Field(default_factory=TransitionIn)
     subgrade_length_m: float = Field(90.0, gt=0, le=5000, allow_inf_nan=False)  # SPEC 3.1
     direction: Literal["bridge_to_subgrade", "subgrade_to_bridge"] = "bridge_to_subgrade"
-    track: dict[str, NonNegative] = Field(default_factory=dict)
+    track: Annotated[dict[str, NonNegative], _positive_params("line.track")] = Field(
+        default_factory=dict)
 
 
 class SettlementBase(Strict):
     kind: Literal["none", "pier", "bending", "profile"] = "none"
     pier: int | None = Field(None, ge=1)
     amplitude_mm: float | None = Field(None, ge=0, le=1000, allow_inf_nan=False)
-    piers_mm: list[Number] | None = Field(None, max_length=101)  # N+1 <= 101 piers
+    piers_mm: list[Annotated[float, Field(ge=-1000, le=1000, allow_inf_nan=False)]] | None = Field(
+        None, max_length=101)  # N+1 <= 101 piers, as amplitude_mm
     soil_points: list[Point] | None = Field(None, max_length=100_000)
 
 
@@ -168,6 +196,52 @@ class OutputIn(Strict):
     rail_space_time: bool = False
 
 
+def band_top_hz(limits: dict[str, Any]) -> float:
+    """The highest frequency the outputs ask for: the Sperling band, or a higher force
+    low-pass or car-body band edge named in ``limits``, Hz."""
+    edges = [SPERLING_TOP_HZ]
+    for name in ("force_lowpass_hz", "carbody_band_hz"):
+        value = limits.get(name)
+        values = value if isinstance(value, list) else [value]
+        edges += [float(v) for v in values if isinstance(v, int | float)]
+    return max(edges)
+
+
+def check_scenario(s: ScenarioIn, at: str = "") -> None:
+    """Raise a field-naming error for a scenario that makes no physical sense (see the
+    module docstring); ``at`` prefixes the field paths (``"base."`` in a search)."""
+    n_piers = s.line.bridge.spans + 1
+    if s.settlement.pier is not None and s.settlement.pier > n_piers:
+        raise bad(f"{at}settlement.pier", f"must be 1..{n_piers} ({s.line.bridge.spans} spans)")
+    if s.settlement.piers_mm is not None and len(s.settlement.piers_mm) != n_piers:
+        raise bad(f"{at}settlement.piers_mm", f"{n_piers} values expected, one per pier")
+    speed_ms, dt = s.speed_kmh / 3.6, s.solver.dt_s
+    excited = [s.irregularity.wavelength_m] if s.irregularity.kind == "harmonic" else []
+    if s.irregularity.kind == "psd" and s.irregularity.wavelength_band_m:
+        excited.append(s.irregularity.wavelength_band_m[0])
+    top_hz = max([band_top_hz(s.limits), *(speed_ms / w for w in excited if w)])
+    if dt > 0.5 / top_hz:  # Nyquist: two steps a period of the highest frequency asked for
+        raise bad(f"{at}solver.dt_s", f"{dt:g} s is too coarse for the requested band up to "
+                  f"{top_hz:.1f} Hz (at most {0.5 / top_hz:.3g} s)")
+    steps = round(s.run.distance_m / (speed_ms * dt))  # as solver.simulate counts them
+    if steps > s.solver.max_steps:
+        raise bad(f"{at}solver.dt_s", f"{dt:g} s needs {steps} steps over "
+                  f"{s.run.distance_m:g} m, over solver.max_steps = {s.solver.max_steps}")
+    length_m = (s.line.bridge.spans * s.line.bridge.span_length_m + s.line.transition.length_m
+                + s.line.subgrade_length_m)
+    rail_dofs = 2 * s.solver.rail_elements_per_bay * length_m / FASTENER_SPACING_M  # a floor
+    if rail_dofs > s.solver.max_dofs:
+        raise bad(f"{at}solver.max_dofs", f"the rail alone needs {rail_dofs:.0f} DOFs, over "
+                  f"solver.max_dofs = {s.solver.max_dofs}")
+    samples = steps // s.outputs.decimate + 1
+    channels = HISTORY_CHANNELS_PER_CAR * s.train.cars * s.outputs.time_histories
+    channels += (rail_dofs / 2) * s.outputs.rail_space_time
+    if samples * channels * 8 > MAX_OUTPUT_BYTES:
+        raise bad(f"{at}outputs.decimate", f"the recorded histories would need "
+                  f"{samples * channels * 8 / 2**20:.0f} MiB, over "
+                  f"{MAX_OUTPUT_BYTES // 2**20} MiB: decimate more or record less")
+
+
 class ScenarioIn(Strict):
     """One simulation or mapping run (SPEC section 3.1)."""
 
@@ -181,6 +255,11 @@ class ScenarioIn(Strict):
     solver: SolverIn = Field(default_factory=SolverIn)
     limits: dict[str, LimitValue] = Field(default_factory=dict)
     outputs: OutputIn = Field(default_factory=OutputIn)
+
+    @model_validator(mode="after")
+    def _physical(self) -> ScenarioIn:
+        check_scenario(self)
+        return self
 
 
 class ThresholdSearchIn(Strict):
@@ -199,6 +278,18 @@ class ThresholdSearchIn(Strict):
     tolerance_mm: float = Field(0.5, gt=0, le=20, allow_inf_nan=False)  # SPEC 2.8
     max_amplitude_mm: float = Field(80.0, gt=0, le=1000, allow_inf_nan=False)  # SPEC 3.1
     n_realizations: int = Field(1, ge=1, le=1000)
+
+    @model_validator(mode="after")
+    def _physical(self) -> ThresholdSearchIn:
+        n_piers = self.base.line.bridge.spans + 1
+        for i, shape in enumerate(self.settlements):
+            if shape.pier is not None and shape.pier > n_piers:
+                raise bad(f"settlements[{i}].pier", f"must be 1..{n_piers} "
+                          f"({self.base.line.bridge.spans} spans)")
+            if (shape.amplitude_mm or 0) > self.max_amplitude_mm:
+                raise bad(f"settlements[{i}].amplitude_mm", f"over the search bound "
+                          f"max_amplitude_mm = {self.max_amplitude_mm:g}")
+        return self
 
 
 class JobLinks(BaseModel):

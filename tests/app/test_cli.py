@@ -56,15 +56,17 @@ def test_bad_input_exits_2_naming_the_field(write, capsys, body, field):
 
 
 def test_a_scenario_the_solver_rejects_exits_2_with_its_message(write, capsys):
-    beyond = {**SMALL, "settlement": {"kind": "pier", "pier": 9, "amplitude_mm": 5}}
-    assert main(["simulate", write(beyond)]) == 2
-    assert "invalid_model" in capsys.readouterr().err
+    typo = {**SMALL, "line": {**SMALL["line"], "track": {"fastener_stifness_N_m": 1e8}}}
+    assert main(["simulate", write(typo)]) == 2
+    err = capsys.readouterr().err
+    assert "invalid_model" in err and "line.track.fastener_stifness_N_m" in err
 
 
 def test_a_simulation_failure_exits_1(write, capsys):
-    guarded = {**SMALL, "solver": {**SMALL["solver"], "max_dofs": 10}}
-    assert main(["simulate", write(guarded)]) == 1
-    assert "resource_limit" in capsys.readouterr().err
+    # fasteners of 100 N/m cannot carry the wheels: the rail runs away (solver divergence)
+    soft = {**SMALL, "line": {**SMALL["line"], "track": {"fastener_stiffness_N_m": 100.0}}}
+    assert main(["simulate", write(soft)]) == 1
+    assert "diverged" in capsys.readouterr().err
 
 
 def test_mapping_prints_its_summary(write, capsys):

@@ -68,12 +68,13 @@ def test_a_simulation_runs_to_succeeded_and_its_result_has_the_spec_fields(servi
 
 @needs_simulate
 def test_a_scenario_the_solver_rejects_ends_failed_with_its_code_and_message(service):
-    beyond = {**SMALL, "settlement": {"kind": "pier", "pier": 9, "amplitude_mm": 5}}
-    location = service.post("/v1/simulations", beyond).headers["Location"]
+    typo = {**SMALL, "line": {**SMALL["line"], "track": {"fastener_stifness_N_m": 1e8}}}
+    location = service.post("/v1/simulations", typo).headers["Location"]
     final, _ = service.follow(location)
     assert final["status"] == "failed"
     assert final["error"]["code"] == "invalid_model"
-    assert "pier" in final["error"]["message"] and final["error"]["field"] == "settlement.pier"
+    assert "unknown parameter" in final["error"]["message"]
+    assert final["error"]["field"] == "line.track.fastener_stifness_N_m"
     assert service.get(f"{location}/result").status_code == 409
 
 
