@@ -51,15 +51,11 @@ async def store_unavailable(_: Request, exc: Exception) -> JSONResponse:
                         headers={"Retry-After": "5"})
 
 
-class BodyTooLarge(Exception):
-    pass
-
-
 class BodyLimit:
     """ASGI middleware: a request body over ``max_bytes`` is a 413, before any parsing.
 
-    A declared Content-Length over the limit is refused without reading the body; a
-    chunked body is counted as it arrives and refused as soon as it passes the limit.
+    A declared Content-Length over the limit is refused without reading the body; a body
+    of undeclared length (chunked) is read up to the limit first, then handed on.
     """
 
     def __init__(self, app: ASGIApp, max_bytes: int) -> None:
@@ -73,29 +69,26 @@ class BodyLimit:
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             return await self.app(scope, receive, send)
-        length = dict(scope.get("headers") or []).get(b"content-length", b"0")
-        if not length.isdigit() or int(length) > self.max_bytes:
-            return await self.refuse(send)
-        seen, started = 0, False
-
-        async def counted() -> Message:
-            nonlocal seen
+        length = dict(scope.get("headers") or []).get(b"content-length")
+        if length is not None:
+            if not length.isdigit() or int(length) > self.max_bytes:
+                return await self.refuse(send)
+            return await self.app(scope, receive, send)
+        chunks, size, more = [], 0, True
+        while more:
             message = await receive()
-            seen += len(message.get("body", b""))
-            if seen > self.max_bytes:
-                raise BodyTooLarge
-            return message
+            if message["type"] != "http.request":
+                return
+            chunks.append(message.get("body", b""))
+            size, more = size + len(chunks[-1]), message.get("more_body", False)
+            if size > self.max_bytes:
+                return await self.refuse(send)
+        replay = [{"type": "http.request", "body": b"".join(chunks), "more_body": False}]
 
-        async def watched(message: Message) -> None:
-            nonlocal started
-            started = started or message["type"] == "http.response.start"
-            await send(message)
+        async def buffered() -> Message:
+            return replay.pop() if replay else await receive()
 
-        try:
-            await self.app(scope, counted, watched)
-        except BodyTooLarge:
-            if not started:
-                await self.refuse(send)
+        await self.app(scope, buffered, send)
 
 
 async def _no_body() -> Message:

@@ -70,13 +70,14 @@ def bad(field: str, message: str) -> PydanticCustomError:
     return PydanticCustomError("physics", message, {"field": field})
 
 
-def _positive_params(where: str) -> Any:
+def _positive_params() -> Any:
     """Parameters by name: damping, gaps and ratios may be zero, everything else (stiffness,
-    mass, inertia, lengths, moduli) must be positive."""
+    mass, inertia, lengths, moduli) must be positive. The error names the key (the
+    handler appends it to the dict's own path)."""
     def check(params: dict[str, float]) -> dict[str, float]:
         for name, value in params.items():
             if value <= 0 and not any(w in name for w in ("damping", "gap", "ratio")):
-                raise bad(f"{where}.{name}", "must be positive")
+                raise bad(name, "must be positive")
         return params
 
     return AfterValidator(check)
@@ -84,7 +85,7 @@ def _positive_params(where: str) -> Any:
 
 class VehicleIn(Strict):
     preset: str | None = Field("CRH380A", max_length=64)  # seed section 4: CRH380A
-    params: Annotated[dict[str, NonNegative], _positive_params("vehicle.params")] = Field(
+    params: Annotated[dict[str, NonNegative], _positive_params()] = Field(
         default_factory=dict)
 
     @model_validator(mode="after")
@@ -114,7 +115,7 @@ class LineIn(Strict):
     transition: TransitionIn = Field(default_factory=TransitionIn)
     subgrade_length_m: float = Field(90.0, gt=0, le=5000, allow_inf_nan=False)  # SPEC 3.1
     direction: Literal["bridge_to_subgrade", "subgrade_to_bridge"] = "bridge_to_subgrade"
-    track: Annotated[dict[str, NonNegative], _positive_params("line.track")] = Field(
+    track: Annotated[dict[str, NonNegative], _positive_params()] = Field(
         default_factory=dict)
 
 
