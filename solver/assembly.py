@@ -258,7 +258,7 @@ def _pieces(geometry: LineGeometry, layout: TrackLayout, meshes: LineMeshes,
     k_il, c_il = track.interlayer_stiffness_N_m2, track.interlayer_damping_Ns_m2
     n_dof = K_soil.shape[0]
     boundary = viscoelastic_boundary(soil, track, sides=("right", "bottom"))
-    boundary += abutment_wall(soil, track, geometry.n_spans + 1)
+    boundary += abutment_wall(soil, track)
     K_bounded = sp.csr_array(K_soil + assemble_pieces(boundary, n_dof).matrices()[0])
     k_bed, c_bed = extension_bed(soil, K_bounded, track.slab_length_m)
     groups: list[PieceRows] = [

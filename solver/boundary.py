@@ -10,10 +10,11 @@ applied on the far side (``x`` normal) and the bottom (``z`` normal) of the
 structured soil mesh. The near side is not an open boundary: it is the back
 wall of the abutment, a massive pile-founded structure (assumption: rigid,
 rough), so the fill is tied to it horizontally and vertically by the seed's
-strong springs (App. III) and the vertical ties move with the abutment (pier
-N+1) when it settles. An open boundary there would leave the soil corner
-behind the abutment as soft as a free edge, a stiffness step the track
-does not have. ``r`` is the distance from the source to the boundary;
+strong springs (App. III). A ``pier`` settlement of the abutment moves its
+bearings only (SPEC §2.2), not these ties; a settlement that drags the fill
+too is a ``profile`` with soil points. An open boundary there would leave the
+soil corner behind the abutment as soft as a free edge, a stiffness step the
+track does not have. ``r`` is the distance from the source to the boundary;
 assumption: the source is the track load on the surface, so ``r`` is the
 model depth for every boundary (``distance_m`` overrides it).
 """
@@ -53,12 +54,11 @@ def _edge(soil: SoilMesh, rows: NDArray[np.int64], cols: NDArray[np.int64],
     ]
 
 
-def abutment_wall(soil: SoilMesh, track: TrackParameters, abutment_pier: int) -> list[PieceRows]:
+def abutment_wall(soil: SoilMesh, track: TrackParameters) -> list[PieceRows]:
     """Ties of the soil's near face to the abutment: (horizontal, vertical) groups.
 
     Stiffness: the strong spring per unit area (seed App. III, 1e11, read per
-    m²) times the node's tributary area; the vertical ties carry the abutment's
-    pier number so that a settlement of that pier moves them.
+    m²) times the node's tributary area.
     """
     nz = soil.shape[0]
     rows = np.arange(nz + 1)
@@ -66,7 +66,7 @@ def abutment_wall(soil: SoilMesh, track: TrackParameters, abutment_pier: int) ->
     k = track.interlayer_stiffness_N_m2 * tributary_lengths(soil.z_nodes_m) * soil.thickness_m
     x = np.full(nz + 1, soil.x_nodes_m[0])
     return [nodal_springs(dofs, k, np.zeros_like(k), x, "abutment_wall"),
-            nodal_springs(dofs + 1, k, np.zeros_like(k), x, "abutment_wall", pier=abutment_pier)]
+            nodal_springs(dofs + 1, k, np.zeros_like(k), x, "abutment_wall")]
 
 
 def viscoelastic_boundary(soil: SoilMesh, track: TrackParameters,

@@ -128,8 +128,7 @@ def settlement_gaps(model: LineModel, settlement: SettlementSpec) -> NDArray[np.
     """
     p, g = model.pieces, model.geometry
     gap = np.zeros(p.n)
-    # supports that settle with a pier: bearings and the abutment wall's vertical ties
-    bearing = p.of_kind("bearing", "abutment_wall") & (p.pier > 0)
+    bearing = p.of_kind("bearing")
     on_soil = p.of_kind(*SOIL_KINDS) & (p.x_m > g.abutment_x_m)
     if settlement.kind == "none":
         return gap

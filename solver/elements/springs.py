@@ -211,8 +211,8 @@ def distributed_layer(upper: Side, lower: Side | None, k_N_m2: float, c_Ns_m2: f
 
 
 def nodal_springs(dofs: NDArray[np.int64], k_N_m: NDArray[np.float64], c_Ns_m: NDArray[np.float64],
-                  x_m: NDArray[np.float64], kind: str, pier: int = 0) -> PieceRows:
-    """Springs from single DOFs to the ground (or to a pier that may settle), (n,) each."""
+                  x_m: NDArray[np.float64], kind: str) -> PieceRows:
+    """Springs from single DOFs to the ground (boundary springs), (n,) each."""
     dofs = np.asarray(dofs, dtype=np.int64)
     return PieceRows(dofs[:, None], np.ones((dofs.size, 1)), np.asarray(k_N_m, float),
-                     np.asarray(c_Ns_m, float), np.asarray(x_m, float), kind, False, pier)
+                     np.asarray(c_Ns_m, float), np.asarray(x_m, float), kind, False)
