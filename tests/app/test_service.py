@@ -111,12 +111,11 @@ def test_a_running_simulation_can_be_cancelled(service):
     assert service.get(f"{location}/result").status_code == 409
 
 
-def test_a_search_the_solver_rejects_ends_failed_naming_the_field(service):
+def test_a_search_on_a_pier_that_does_not_exist_is_a_422_naming_the_field(service):
     bad = {**SEARCH_2X1, "settlements": [{"kind": "pier", "pier": 9}]}
-    final, _ = service.follow(service.post("/v1/threshold-searches", bad).headers["Location"])
-    assert final["status"] == "failed"
-    assert final["error"]["code"] == "invalid_model"
-    assert final["error"]["field"] == "settlements[0].pier"
+    answer = service.post("/v1/threshold-searches", bad)
+    assert answer.status_code == 422
+    assert answer.json()["detail"][0]["field"] == "settlements[0].pier"
 
 
 def test_vehicle_presets_come_from_a_worker_with_their_sources(service):
@@ -132,9 +131,10 @@ def test_a_mapping_is_answered_synchronously(service):
     summary = answer.json()["summary"]
     assert {"rail_down_max_mm", "rail_up_max_mm", "separated_springs"} <= set(summary)
     assert summary["rail_down_max_mm"] > 0
-    rejected = service.post("/v1/mappings", {**SMALL, "settlement": {
-        "kind": "pier", "pier": 9, "amplitude_mm": 5}})
+    typo = {**SMALL, "line": {**SMALL["line"], "track": {"fastener_stifness_N_m": 1e8}}}
+    rejected = service.post("/v1/mappings", typo)  # the solver's own check, in the worker
     assert rejected.status_code == 422 and rejected.json()["detail"]["code"] == "invalid_model"
+    assert rejected.json()["detail"]["field"] == "line.track.fastener_stifness_N_m"
 
 
 def test_bad_input_is_422_over_the_wire_too(service):
