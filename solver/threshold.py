@@ -120,6 +120,20 @@ class _Recorder:
             self.warnings.append(f"run at {amplitude_mm:g} mm failed ({err.code}: {err.message}); "
                                  "counted as unsafe")
             ev = Evaluation(safe=False, governing=f"error:{err.code}")
+        return self.record(amplitude_mm, ev)
+
+    def many(self, amplitudes: list[float],
+             evaluate_many: Callable[[list[float]], list[Evaluation]] | None) -> list[Evaluation]:
+        """Evaluate several amplitudes together (batched runs); one at a time if one fails."""
+        if evaluate_many is None:
+            return [self(a) for a in amplitudes]
+        try:
+            evaluations = evaluate_many(amplitudes)
+        except (DivergenceError, ConvergenceError):
+            return [self(a) for a in amplitudes]  # so each failure is attributed to its point
+        return [self.record(a, ev) for a, ev in zip(amplitudes, evaluations, strict=True)]
+
+    def record(self, amplitude_mm: float, ev: Evaluation) -> Evaluation:
         self.points.append({"amplitude_mm": float(amplitude_mm), "indices": dict(ev.indices),
                             "safe": bool(ev.safe), "governing": ev.governing,
                             "order": len(self.points) + 1})
@@ -132,6 +146,7 @@ def search_threshold(
     evaluate: Callable[[float], Evaluation], *, tolerance_mm: float = 0.5,
     max_amplitude_mm: float = 80.0, coarse_step_mm: float = COARSE_STEP_MM,
     progress: Progress | None = None,
+    evaluate_many: Callable[[list[float]], list[Evaluation]] | None = None,
 ) -> ThresholdOutcome:
     """Largest amplitude δ* (mm) such that ``evaluate(δ).safe`` for every δ ≤ δ*.
 
@@ -143,6 +158,8 @@ def search_threshold(
     max_amplitude_mm : upper bound of the search (SPEC 3.1 default 80 mm).
     coarse_step_mm : spacing of the coarse scan.
     progress : called with the fraction of the planned evaluations done.
+    evaluate_many : optional amplitudes -> evaluations, used for the coarse scan (runs that
+        share a factor are stepped together, :func:`solver.batch.simulate_batch`).
 
     Returns
     -------
@@ -153,7 +170,7 @@ def search_threshold(
     _check_search(tolerance_mm, max_amplitude_mm, coarse_step_mm)
     coarse = coarse_amplitudes(coarse_step_mm, max_amplitude_mm)
     run = _Recorder(evaluate, len(coarse) + bisection_steps(coarse_step_mm, tolerance_mm), progress)
-    verdicts = [run(a) for a in coarse]
+    verdicts = run.many(coarse, evaluate_many)
     first_fail = next((i for i, ev in enumerate(verdicts) if not ev.safe), None)
     if first_fail is None:
         run.warnings.append(f"no limit exceeded up to max_amplitude_mm = {max_amplitude_mm:g} mm: "
@@ -284,15 +301,24 @@ def run_unit(unit: dict[str, Any], progress: Progress | None = None, *,
     Returns the unit's identity (``unit``, ``row``, ``realization``, ``key``, ``seed``)
     and its :class:`ThresholdOutcome` as a dict.
     """
+    evaluate_many = None
     if simulator is None:
-        from solver.simulate import simulate as simulator  # the dynamics, imported when used
+        from solver.batch import simulate_batch  # the dynamics, imported when used
+        from solver.simulate import simulate as simulator
+
+        def evaluate_many(amplitudes_mm: list[float]) -> list[Evaluation]:
+            results = simulate_batch([at(a) for a in amplitudes_mm])
+            return [evaluation_from_summary(r["summary"]) for r in results]
     scenario = scenario_from_dict(unit["scenario"])
 
-    def evaluate(amplitude_mm: float) -> Evaluation:
-        run = replace(scenario, settlement=replace(scenario.settlement, amplitude_mm=amplitude_mm))
-        return evaluation_from_summary(simulator(run)["summary"])
+    def at(amplitude_mm: float) -> Scenario:
+        return replace(scenario, settlement=replace(scenario.settlement, amplitude_mm=amplitude_mm))
 
-    outcome = search_threshold(evaluate, progress=progress, **unit["search"])
+    def evaluate(amplitude_mm: float) -> Evaluation:
+        return evaluation_from_summary(simulator(at(amplitude_mm))["summary"])
+
+    outcome = search_threshold(evaluate, progress=progress, evaluate_many=evaluate_many,
+                               **unit["search"])
     return {"unit": unit["unit"], "row": unit["row"], "realization": unit["realization"],
             "key": unit["key"], "seed": scenario.irregularity.seed, **outcome.to_dict()}
 

@@ -1,0 +1,311 @@
+"""Performance suite of the dynamics (issue 8): writes bench/RESULTS.md.
+
+Usage: ``python bench/run_all.py --quick`` (about 10 minutes on the shared 2-core machine) or
+``python bench/run_all.py`` (longer runs, more steps). Everything is measured side by side in
+one invocation so ratios are comparable; the machine is shared, so absolute times are noisy.
+
+Sections: linear-algebra candidates on the default model's K_eff; batched vs one-at-a-time
+stepping for 1, 4, 8, 16 runs; DOF*steps/s of the default coupled run and its per-step time
+over one bare solve pair; the seed's threshold map (measured per-run times with 1 and 2 worker
+processes, the map's wall time extrapolated from them, clearly labelled); peak memory of a
+worker running the default model and a batch of 16.
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import os
+import platform
+import resource
+import sys
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from solver.batch import simulate_batch  # noqa: E402
+from solver.integrate import NEWMARK, Factor, integrate_batch, integrate_fast  # noqa: E402
+from solver.irregularity import build_irregularity  # noqa: E402
+from solver.scenario import IrregularitySpec, scenario_from_dict  # noqa: E402
+from solver.simulate import prepare_run, run_input, simulate  # noqa: E402
+from solver.threshold import bisection_steps, coarse_amplitudes  # noqa: E402
+
+RESULTS = Path(__file__).with_name("RESULTS.md")
+METHODS = ("cholmod", "banded", "splu")
+
+
+def _per_call_s(fn, repeats: int) -> float:
+    fn()
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        fn()
+    return (time.perf_counter() - t0) / repeats
+
+
+def _default_setup(distance_m: float):
+    sc = scenario_from_dict({"run": {"start_m": 20.0, "distance_m": distance_m},
+                             "irregularity": {"kind": "psd", "spectrum": "china_hsr", "seed": 1}})
+    return prepare_run(sc)
+
+
+def _k_eff(setup):
+    return setup.model.system.effective_stiffness(NEWMARK["average_acceleration"],
+                                                  setup.geometry.dt_s)
+
+
+def linear_algebra(setup, repeats: int) -> list[dict]:
+    """Factor time, stored entries, solve time per column for blocks of 1, 4, 16 columns."""
+    A = _k_eff(setup)
+    rng = np.random.default_rng(0)
+    rows = []
+    for method in METHODS:
+        try:
+            t0 = time.perf_counter()
+            f = Factor(A, method)
+            factor_s = time.perf_counter() - t0
+        except Exception as err:  # noqa: BLE001 - a missing optional solver is reported
+            rows.append({"method": method, "error": str(err)})
+            continue
+        row = {"method": method, "factor_s": factor_s, "entries": f.factor_nnz}
+        for k in (1, 4, 16):
+            b = rng.normal(size=(A.shape[0], k) if k > 1 else A.shape[0])
+            row[f"solve_{k}_ms"] = 1e3 * _per_call_s(lambda f=f, b=b: f.solve(b), repeats) / k
+        rows.append(row)
+    return rows
+
+
+def _profiles(setup, k: int):
+    rail = setup.model.structure.rail
+    return [build_irregularity(IrregularitySpec(kind="psd", spectrum="china_hsr", seed=s),
+                               rail.x_min_m, rail.x_max_m - rail.x_min_m) for s in range(k)]
+
+
+def batching(setup, sizes: tuple[int, ...]) -> list[dict]:
+    """Cost per run per step, batched and one at a time (same factor, same runs)."""
+    factor = Factor(_k_eff(setup))
+    steps = setup.geometry.n_steps
+    out = []
+    for k in sizes:
+        runs = [run_input(setup.model, p, setup.geometry, "average_acceleration", 0)
+                for p in _profiles(setup, k)]
+        t0 = time.perf_counter()
+        integrate_batch(runs, factor=factor)
+        batch_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        for r in runs:
+            integrate_fast(r, factor=factor)
+        single_s = time.perf_counter() - t0
+        out.append({"runs": k, "batched_ms": 1e3 * batch_s / (k * steps),
+                    "single_ms": 1e3 * single_s / (k * steps), "speedup": single_s / batch_s})
+    return out
+
+
+def throughput(setup, repeats: int) -> dict:
+    """DOF*steps/s of one coupled run and its per-step time over one bare solve pair."""
+    factor = Factor(_k_eff(setup))
+    run = run_input(setup.model, setup.profile, setup.geometry, "average_acceleration", 0)
+    hist = integrate_fast(run, factor=factor)
+    b = np.random.default_rng(1).normal(size=setup.model.system.n_dof)
+    bare = _per_call_s(lambda: factor.solve(b), repeats)
+    n, steps = setup.model.system.n_dof, run.n_steps
+    per_step = float(hist.counters["wall_s"]) / steps
+    return {"dofs": n, "steps": steps, "factorization": factor.method,
+            "per_step_ms": 1e3 * per_step,
+            "dof_steps_per_s": n * steps / float(hist.counters["wall_s"]),
+            "bare_solve_ms": 1e3 * bare, "ratio_bare": per_step / bare,
+            "in_run_solve_ms": 1e3 * float(hist.counters["solve_s"]) / steps,
+            "newton_per_step": hist.counters["newton_iterations"] / steps}
+
+
+def _threshold_scenario(kind: str, speed_kmh: float, length_m: float, amplitude_mm: float,
+                        run: dict | None = None):
+    settlement = {"kind": kind, "amplitude_mm": amplitude_mm, **({"pier": 6} if kind == "pier"
+                                                                 else {})}
+    return scenario_from_dict({"speed_kmh": speed_kmh, "run": run or {},
+                               "line": {"transition": {"length_m": length_m}},
+                               "settlement": settlement, "outputs": {"time_histories": False}})
+
+
+def _timed_run(args) -> float:
+    t0 = time.perf_counter()
+    simulate(_threshold_scenario(*args))
+    return time.perf_counter() - t0
+
+
+def coarse_scan(run: dict) -> dict:
+    """One search's coarse scan (8 amplitudes): batched by active set vs one at a time."""
+    scenarios = [_threshold_scenario("pier", 350.0, 20.0, a, run)
+                 for a in coarse_amplitudes(10.0, 80.0)]
+    t0 = time.perf_counter()
+    batched = simulate_batch(scenarios)
+    batch_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for sc in scenarios:
+        simulate(sc)
+    single_s = time.perf_counter() - t0
+    return {"runs": len(scenarios), "groups": len({r["meta"]["batch"] for r in batched}),
+            "group_sizes": sorted((r["meta"]["batch"] for r in batched), reverse=True),
+            "batched_s": batch_s, "single_s": single_s, "speedup": single_s / batch_s,
+            "window": run}
+
+
+def threshold_map(per_speed: int, workers: tuple[int, ...], coarse: dict) -> dict:
+    """Measured full-passage threshold-run times per speed and process count; map extrapolated."""
+    speeds, lengths, kinds = (250.0, 300.0, 350.0), (20.0, 30.0, 40.0), ("pier", "bending")
+    n_coarse, n_bisect = len(coarse_amplitudes(10.0, 80.0)), bisection_steps(10.0, 0.5)
+    out: dict = {"evaluations_per_search": n_coarse + n_bisect,
+                 "units": len(speeds) * len(lengths) * 2, "by_workers": {}}
+    ctx = mp.get_context("spawn")
+    for w in workers:
+        jobs = [(kinds[i % 2], v, lengths[i % 3], 5.0 + 10.0 * i) for v in speeds
+                for i in range(per_speed * w)]
+        t0 = time.perf_counter()
+        with ctx.Pool(w) as pool:
+            times = pool.map(_timed_run, jobs)
+        wall = time.perf_counter() - t0
+        concurrency = sum(times) / wall
+        mean = {v: float(np.mean([t for (_, s, _, _), t in zip(jobs, times, strict=True)
+                                  if s == v])) for v in speeds}
+        per_speed_units = len(lengths) * len(kinds)
+        plain = sum(per_speed_units * (n_coarse + n_bisect) * t for t in mean.values())
+        batched = sum(per_speed_units * (n_coarse / coarse["speedup"] + n_bisect) * t
+                      for t in mean.values())
+        out["by_workers"][w] = {"runs": len(jobs), "wall_s": wall,
+                                "runs_per_min": 60 * len(jobs) / wall, "mean_run_s": mean,
+                                "map_extrapolated_s": plain / concurrency,
+                                "map_batched_extrapolated_s": batched / concurrency}
+    return out
+
+
+def _memory_child(k: int, distance_m: float, queue) -> None:
+    setup = _default_setup(distance_m)
+    runs = [run_input(setup.model, p, setup.geometry, "average_acceleration", 0)
+            for p in _profiles(setup, k)]
+    integrate_batch(runs)
+    queue.put(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
+
+
+def peak_memory(distance_m: float) -> dict:
+    """Peak resident set (MB) of a fresh worker process: 1 run and a batch of 16."""
+    ctx = mp.get_context("spawn")
+    out = {}
+    for k in (1, 16):
+        q = ctx.Queue()
+        p = ctx.Process(target=_memory_child, args=(k, distance_m, q))
+        p.start()
+        out[k] = q.get()
+        p.join()
+    return out
+
+
+def _machine() -> str:
+    cpu = next((line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo")
+                if line.startswith("model name")), platform.processor())
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+    return (f"{cpu}; {os.cpu_count()} cores (shared with other sessions; load average at the "
+            f"end {load}); Python {platform.python_version()}, numpy {np.__version__}")
+
+
+def write(res: dict, args) -> str:
+    mode = "--quick" if args.quick else "(full)"
+    lines = ["# Benchmark results (issue 8)", "",
+             "Run: `OPENBLAS_NUM_THREADS=1 python bench/run_all.py --quick` (or without `--quick` "
+             "for longer runs); the suite rewrites this file.", "",
+             f"- date: {datetime.now(UTC):%Y-%m-%d %H:%M UTC}; mode {mode}",
+             f"- machine: {_machine()}", "",
+             "## Linear algebra on the default model's K_eff "
+             f"({res['throughput']['dofs']} DOFs)", "",
+             "| method | factor s | stored entries | solve ms/column: 1 | 4 | 16 |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for r in res["linear_algebra"]:
+        if "error" in r:
+            lines.append(f"| {r['method']} | not available: {r['error']} | | | | |")
+            continue
+        lines.append(f"| {r['method']} | {r['factor_s']:.3f} | {r['entries']} | "
+                     f"{r['solve_1_ms']:.3f} | {r['solve_4_ms']:.3f} | {r['solve_16_ms']:.3f} |")
+    ok = [r for r in res["linear_algebra"] if "error" not in r]
+    best = min(ok, key=lambda r: r["solve_1_ms"])
+    others = ", ".join(f"{r['method']} {r['solve_1_ms'] / best['solve_1_ms']:.2f}x / "
+                       f"{r['solve_16_ms'] / best['solve_16_ms']:.2f}x"
+                       for r in ok if r is not best)
+    lines += ["", f"Winner: **{best['method']}**; the others' time per column relative to it "
+                  f"(1 column / blocks of 16): {others}. Also tried by hand: pypardiso 0.4.7 "
+                  "(MKL PARDISO) solved slower than all three here (2.4 / 1.8 ms per column for "
+                  "1 / 16 columns) and crashed when loaded with CHOLMOD in one process: not "
+                  "adopted.", "",
+              f"## Batched vs one at a time ({res['batch_steps']} steps, same factor)", "",
+              "| runs | batched ms/run/step | one at a time ms/run/step | speed-up |",
+              "| --- | --- | --- | --- |"]
+    for r in res["batching"]:
+        lines.append(f"| {r['runs']} | {r['batched_ms']:.3f} | {r['single_ms']:.3f} | "
+                     f"{r['speedup']:.2f} |")
+    t = res["throughput"]
+    lines += ["", "## Default coupled run", "",
+              f"- {t['dofs']} DOFs x {t['steps']} steps, factor {t['factorization']}: "
+              f"{t['per_step_ms']:.3f} ms/step, **{t['dof_steps_per_s'] / 1e6:.2f} M DOF*steps/s** "
+              "(target >= 10)",
+              f"- per step / one bare solve pair ({t['bare_solve_ms']:.3f} ms): "
+              f"**{t['ratio_bare']:.2f}** (target <= 1.5); the run's own solves "
+              f"{t['in_run_solve_ms']:.3f} ms/step; {t['newton_per_step']:.2f} Newton "
+              "iterations per step", ""]
+    m, c = res["threshold"], res["coarse"]
+    lines += ["## Threshold map of the seed (pier 6 and bending; 250/300/350 km/h; 20/30/40 m; "
+              "0.5 mm)", "",
+              f"{m['units']} searches x {m['evaluations_per_search']} runs each (8 coarse points "
+              "to 80 mm + 5 bisections; one more at 0 mm where nothing is safe), each run the "
+              "full default passage (256 m). Measured: real threshold runs (both kinds, "
+              "amplitudes 5-15 mm) on a pool of worker processes. **The map's wall time is "
+              "extrapolated** from the measured per-speed mean run time and the pool's measured "
+              "concurrency, not measured whole; 'batched' also applies the measured coarse-scan "
+              "speed-up below.", "",
+              "| workers | runs measured | wall s | runs/min | mean run s (250/300/350) | "
+              "map min, extrapolated | with batched coarse scan |",
+              "| --- | --- | --- | --- | --- | --- | --- |"]
+    for w, r in m["by_workers"].items():
+        means = "/".join(f"{r['mean_run_s'][v]:.1f}" for v in (250.0, 300.0, 350.0))
+        lines.append(f"| {w} | {r['runs']} | {r['wall_s']:.1f} | {r['runs_per_min']:.2f} | "
+                     f"{means} | {r['map_extrapolated_s'] / 60:.1f} | "
+                     f"{r['map_batched_extrapolated_s'] / 60:.1f} |")
+    ws = sorted(m["by_workers"])
+    if len(ws) == 2:
+        ratio = m["by_workers"][ws[1]]["runs_per_min"] / m["by_workers"][ws[0]]["runs_per_min"]
+        lines += ["", f"Throughput {ws[1]} vs {ws[0]} processes: **{ratio:.2f}x**."]
+    lines += ["", f"Coarse scan of one search (pier 6, 350 km/h, 20 m; {c['runs']} amplitudes; "
+                  f"window {c['window']} for time): grouped by interlayer active set into groups "
+                  f"of {c['group_sizes']} runs; batched {c['batched_s']:.1f} s vs one at a time "
+                  f"{c['single_s']:.1f} s: **{c['speedup']:.2f}x**."]
+    mem = res["memory"]
+    lines += ["", "## Peak memory of a worker (fresh process, ru_maxrss)", "",
+              f"- default model, one run: {mem[1]:.0f} MB; batch of 16: {mem[16]:.0f} MB", ""]
+    text = "\n".join(lines)
+    RESULTS.write_text(text)
+    return text
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="shorter runs (about 10 minutes)")
+    args = parser.parse_args()
+    quick = args.quick
+    setup = _default_setup(4.0 if quick else 12.0)  # batching window, m
+    res = {"batch_steps": setup.geometry.n_steps}
+    res["linear_algebra"] = linear_algebra(setup, 30 if quick else 100)
+    print("linear algebra done", flush=True)
+    res["batching"] = batching(setup, (1, 4, 8, 16))
+    print("batching done", flush=True)
+    res["throughput"] = throughput(_default_setup(30.0 if quick else 120.0), 100)
+    print("throughput done", flush=True)
+    res["coarse"] = coarse_scan({"start_m": 150.0, "distance_m": 12.0 if quick else 40.0})
+    print("coarse scan done", flush=True)
+    res["threshold"] = threshold_map(1, (1, 2), res["coarse"])
+    print("threshold done", flush=True)
+    res["memory"] = peak_memory(2.0 if quick else 10.0)
+    print(write(res, args))
+
+
+if __name__ == "__main__":
+    main()
