@@ -29,7 +29,7 @@ from solver.scenario import Scenario, scenario_from_dict
 from solver.simulate import RunGeometry, prepare_run, run_dynamics
 
 
-def _per_call_s(fn, repeats: int) -> float:
+def per_call_s(fn, repeats: int) -> float:
     fn()
     t0 = time.perf_counter()
     for _ in range(repeats):
@@ -45,10 +45,10 @@ def factor_candidates(A, repeats: int = 200) -> dict[str, dict[str, float]]:
         t0 = time.perf_counter()
         f = Factor(A, method)
         out[method] = {"factor_s": time.perf_counter() - t0, "entries": f.factor_nnz,
-                       "solve_pair_s": _per_call_s(lambda f=f: f.solve(b), repeats)}
+                       "solve_pair_s": per_call_s(lambda f=f: f.solve(b), repeats)}
         if method == "banded":
             pb = b[f._perm]
-            out[method]["bare_lapack_pair_s"] = _per_call_s(
+            out[method]["bare_lapack_pair_s"] = per_call_s(
                 lambda f=f, pb=pb: f._pbtrs(f._cb, pb, lower=0), repeats)
     return out
 

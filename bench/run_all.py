@@ -26,6 +26,9 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_dynamics import per_call_s  # noqa: E402
 
 from solver.batch import simulate_batch  # noqa: E402
 from solver.integrate import NEWMARK, Factor, integrate_batch, integrate_fast  # noqa: E402
@@ -36,14 +39,6 @@ from solver.threshold import bisection_steps, coarse_amplitudes  # noqa: E402
 
 RESULTS = Path(__file__).with_name("RESULTS.md")
 METHODS = ("cholmod", "banded", "splu")
-
-
-def _per_call_s(fn, repeats: int) -> float:
-    fn()
-    t0 = time.perf_counter()
-    for _ in range(repeats):
-        fn()
-    return (time.perf_counter() - t0) / repeats
 
 
 def _default_setup(distance_m: float):
@@ -73,7 +68,7 @@ def linear_algebra(setup, repeats: int) -> list[dict]:
         row = {"method": method, "factor_s": factor_s, "entries": f.factor_nnz}
         for k in (1, 4, 16):
             b = rng.normal(size=(A.shape[0], k) if k > 1 else A.shape[0])
-            row[f"solve_{k}_ms"] = 1e3 * _per_call_s(lambda f=f, b=b: f.solve(b), repeats) / k
+            row[f"solve_{k}_ms"] = 1e3 * per_call_s(lambda f=f, b=b: f.solve(b), repeats) / k
         rows.append(row)
     return rows
 
@@ -110,7 +105,7 @@ def throughput(setup, repeats: int) -> dict:
     run = run_input(setup.model, setup.profile, setup.geometry, "average_acceleration", 0)
     hist = integrate_fast(run, factor=factor)
     b = np.random.default_rng(1).normal(size=setup.model.system.n_dof)
-    bare = _per_call_s(lambda: factor.solve(b), repeats)
+    bare = per_call_s(lambda: factor.solve(b), repeats)
     n, steps = setup.model.system.n_dof, run.n_steps
     per_step = float(hist.counters["wall_s"]) / steps
     return {"dofs": n, "steps": steps, "factorization": factor.method,

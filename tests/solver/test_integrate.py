@@ -96,17 +96,39 @@ def test_damped_newmark_dissipates_energy():
     assert e1 < 0.9 * e0
 
 
-def test_banded_and_superlu_factors_solve_alike():
+def _has_cholmod() -> bool:
+    try:
+        import sksparse.cholmod  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+FACTORS = ["banded", "splu", pytest.param("cholmod", marks=pytest.mark.skipif(
+    not _has_cholmod(), reason="scikit-sparse (extra 'fast') not installed"))]
+
+
+@pytest.mark.parametrize("method", FACTORS)
+def test_factors_solve_alike_for_one_column_and_blocks(method):
     x = np.linspace(0.0, 40.0, 81)
     beam = beam_on_foundation(x, RAIL_EI_NM2, RAIL_MASS_KG_M, k_N_m2=5e7, c_Ns_m2=1e5)
     A = _structure_system(beam).effective_stiffness(NEWMARK["average_acceleration"], 1e-4)
     b = np.random.default_rng(1).normal(size=(beam.n_dof, 3))
     exact = spla.spsolve(sp.csc_matrix(A), b)
-    for method in ("banded", "splu"):
-        factor = Factor(A, method)
-        assert factor.method == method
-        np.testing.assert_allclose(factor.solve(b), exact, rtol=1e-10,
-                                   atol=1e-14 * np.abs(exact).max())
+    factor = Factor(A, method)
+    assert factor.method == method
+    block = factor.solve(b)
+    assert block.flags.f_contiguous  # the batched integrator updates columns in place
+    np.testing.assert_allclose(block, exact, rtol=1e-10, atol=1e-14 * np.abs(exact).max())
+    np.testing.assert_allclose(factor.solve(b[:, 1]), exact[:, 1], rtol=1e-10,
+                               atol=1e-14 * np.abs(exact).max())
+    assert Factor(A).method == ("cholmod" if _has_cholmod() else "banded")
+
+
+def test_banded_factor_keeps_a_beam_band_narrow():
+    x = np.linspace(0.0, 40.0, 81)
+    beam = beam_on_foundation(x, RAIL_EI_NM2, RAIL_MASS_KG_M, k_N_m2=5e7, c_Ns_m2=1e5)
+    A = _structure_system(beam).effective_stiffness(NEWMARK["average_acceleration"], 1e-4)
     assert Factor(A, "banded").bandwidth == 3  # a beam: RCM keeps the band at 2 nodes
 
 
