@@ -145,7 +145,7 @@ def start(store: JobStore, job_id: str, worker: str, alive_s: float) -> bool:
     if record["status"] == "running" and claimant != worker and alive(store, claimant, alive_s):
         return False
     return store.transition(job_id, ACTIVE, expect={"status": record["status"], "worker": claimant},
-                            status="running", worker=worker,
+                            status="running", worker=worker, started_at=time.time(),
                             attempts=int(record.get("attempts") or 0) + 1)
 
 
@@ -164,24 +164,32 @@ def run_job(store: JobStore, job_id: str, work: Callable[[ProgressReporter], dic
     return "succeeded"
 
 
-def reap(store: JobStore, alive_s: float, send: Callable[[str, list[Any]], Any]) -> list[str]:
+def reap(store: JobStore, alive_s: float, send: Callable[[str, list[Any]], Any],
+         hard_limit_s: float = float("inf")) -> list[str]:
     """Queue again every running simulation whose worker has not beaten for ``alive_s``.
 
     ``send(task_name, args)`` enqueues. The move running -> queued is conditional on the
-    dead claimant, so of several reapers exactly one sends. Returns the ids sent again."""
+    dead claimant, so of several reapers exactly one sends. A run started more than
+    ``hard_limit_s`` (+ ``alive_s``) ago was killed by the hard time limit, which leaves
+    its live worker serving on: it ends ``failed`` with ``time_limit``. Returns the ids
+    sent again."""
     sent = []
     for job_id in store.active_ids():
         record = store.get(job_id)
         if record is None or record["status"] != "running" or record["kind"] not in REQUEUE:
             continue
         claimant = record.get("worker")
+        started = record.get("started_at")
+        if started is not None and time.time() - float(started) > hard_limit_s + alive_s:
+            fail(store, job_id, "time_limit", "the run was stopped at the task's hard time limit")
+            continue
         if alive(store, claimant, alive_s):
             continue
         if store.transition(job_id, frozenset({"running"}), expect={"worker": claimant},
                             status="queued", worker=None, progress=0.0,
                             requeued=int(record.get("requeued") or 0) + 1):
             log.warning("job %s: worker %s went silent; queued again", job_id, claimant)
-            send(REQUEUE[record["kind"]], [job_id, record["request"]])
+            send(REQUEUE[record["kind"]], [job_id, record.get("request")])
             sent.append(job_id)
     return sent
 
@@ -308,10 +316,11 @@ class Heartbeat(threading.Thread):
     store outage every worker looks silent, and their jobs are still running."""
 
     def __init__(self, store: JobStore, name: str, interval_s: float, alive_s: float = 10.0,
-                 send: Callable[[str, list[Any]], Any] | None = None) -> None:
+                 send: Callable[[str, list[Any]], Any] | None = None,
+                 hard_limit_s: float = float("inf")) -> None:
         super().__init__(name="ridesafe-heartbeat", daemon=True)
         self.store, self.worker, self.interval_s = store, name, interval_s
-        self.alive_s, self.send = alive_s, send
+        self.alive_s, self.send, self.hard_limit_s = alive_s, send, hard_limit_s
         self.stopped = threading.Event()
 
     def run(self) -> None:
@@ -324,7 +333,7 @@ class Heartbeat(threading.Thread):
                     healthy_since = now
                 last_beat = now
                 if self.send and now - max(healthy_since, last_reap) >= self.alive_s:
-                    reap(self.store, self.alive_s, self.send)
+                    reap(self.store, self.alive_s, self.send, self.hard_limit_s)
                     last_reap = now
             except Exception:  # the store may be briefly unreachable; keep beating
                 log.exception("worker heartbeat failed")
@@ -348,7 +357,8 @@ def _start_heartbeat(sender: Any = None, **_: Any) -> None:
         celery_app.send_task(name, args=args)
 
     beat = Heartbeat(job_store(), worker_name(getattr(sender, "hostname", None)),
-                     settings.worker_heartbeat_s, settings.worker_alive_s, send)
+                     settings.worker_heartbeat_s, settings.worker_alive_s, send,
+                     settings.task_time_limit_s)
     beat.start()
     _heartbeat.append(beat)
 

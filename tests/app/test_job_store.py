@@ -107,3 +107,56 @@ def test_file_records_expire_and_are_purged(tmp_path):
 def test_file_store_refuses_path_like_ids(tmp_path):
     with pytest.raises(ValueError):
         FileJobStore(tmp_path, 60).get("../etc")
+
+
+def test_the_queue_limit_is_never_exceeded_and_final_jobs_free_their_slot(store):
+    assert all(store.create(record(f"job{i}"), limit=3) for i in range(3))
+    assert not store.create(record("job3"), limit=3) and store.get("job3") is None
+    assert store.active_ids() == ["job0", "job1", "job2"]
+    assert store.transition("job1", ACTIVE, status="running")
+    assert store.active_ids() == ["job0", "job1", "job2"]  # running still counts
+    assert store.transition("job1", ACTIVE, status="succeeded")
+    assert store.create(record("job3"), limit=3) and store.active_ids() == ["job0", "job2", "job3"]
+
+
+def test_concurrent_creates_admit_exactly_the_limit(store):
+    admitted = []
+
+    def submit(i):
+        admitted.append(store.create(record(f"job{i}"), limit=5))
+
+    threads = [threading.Thread(target=submit, args=(i,)) for i in range(20)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert sum(admitted) <= 5 and len(store.active_ids()) == sum(admitted) >= 1
+
+
+def test_transition_can_compare_and_set_on_fields(store):
+    store.create(record())
+    assert store.transition("abc123", ACTIVE, status="running", worker="w1")
+    assert not store.transition("abc123", ACTIVE, expect={"worker": "w2"}, worker="w3")
+    assert store.transition("abc123", ACTIVE, expect={"worker": "w1"}, worker="w3")
+    assert store.get("abc123")["worker"] == "w3"
+
+
+def test_a_result_is_written_once(store):
+    store.create(record())
+    assert store.set_result("abc123", {"run": 1})
+    assert not store.set_result("abc123", {"run": 2})
+    assert store.get_result("abc123") == {"run": 1}
+
+
+def test_remember_keeps_the_first_value(store):
+    assert store.remember("key-1", None) is None
+    assert store.remember("key-1", "job-a 1") == "job-a 1"
+    assert store.remember("key-1", "job-b 2") == "job-a 1"
+    assert store.remember("key-1", None) == "job-a 1"
+
+
+def test_last_beat_is_when_a_worker_beat(store):
+    assert store.last_beat("w9@host.1") is None
+    before = time.time()
+    store.beat("w9@host.1")
+    assert before - 1 <= store.last_beat("w9@host.1") <= time.time() + 1

@@ -144,3 +144,49 @@ def test_a_search_the_solver_rejects_fails_with_its_field(store):
     error = store.get("job1")["error"]
     assert store.get("job1")["status"] == "failed" and error["code"] == "invalid_model"
     assert error["field"] == "settlements[0].pier"
+
+
+def test_a_duplicate_delivery_of_a_finished_job_is_a_no_op(store):
+    assert run_job(store, "job1", lambda p: {"run": 1}, reporter(store), worker="w1") == "succeeded"
+    assert run_job(store, "job1", lambda p: {"run": 2}, reporter(store), worker="w2") == "skipped"
+    assert store.get_result("job1") == {"run": 1}
+
+
+def test_a_live_claimant_keeps_its_job_a_dead_or_same_one_gives_it_up(store):
+    from worker.tasks import start
+
+    store.beat("w1")
+    assert start(store, "job1", "w1", alive_s=5)
+    assert not start(store, "job1", "w2", alive_s=5)  # w1 beats: a duplicate is skipped
+    assert start(store, "job1", "w1", alive_s=5)  # w1's own redelivery (lost pool process)
+    store.forget_worker("w1")
+    assert start(store, "job1", "w2", alive_s=5)  # w1 is silent: w2 takes over
+    record = store.get("job1")
+    assert record["worker"] == "w2" and record["attempts"] == 3
+
+
+def test_the_reaper_requeues_the_job_of_a_silent_worker_once(store):
+    from worker.tasks import reap, start
+
+    store.beat("w1")
+    start(store, "job1", "w1", alive_s=5)
+    sent = []
+    assert reap(store, 5, lambda *a: sent.append(a)) == [] and not sent  # w1 is alive
+    store.forget_worker("w1")
+    assert reap(store, 5, lambda *a: sent.append(a)) == ["job1"]
+    assert reap(store, 5, lambda *a: sent.append(a)) == []  # queued now: not sent twice
+    assert sent == [("ridesafe.simulate", ["job1", None])]
+    record = store.get("job1")
+    assert record["status"] == "queued" and record["worker"] is None and record["requeued"] == 1
+
+
+def test_the_reaper_fails_a_run_past_the_hard_time_limit(store):
+    from worker.tasks import reap, start
+
+    store.beat("w1")
+    start(store, "job1", "w1", alive_s=5)
+    store.transition("job1", None, started_at=0.0)
+    assert reap(store, 5, lambda *a: None, hard_limit_s=3600) == []
+    record = store.get("job1")
+    assert record["status"] == "failed" and record["error"]["code"] == "time_limit"
+    assert store.active_ids() == []
