@@ -44,6 +44,10 @@ FINAL = frozenset({"succeeded", "failed", "cancelled"})
 Record = dict[str, Any]
 
 
+def _text(value: bytes | str) -> str:
+    return value.decode() if isinstance(value, bytes) else value
+
+
 def advance(record: Record | None, allowed: frozenset[str] | None, expect: Record | None,
             fields: Record) -> Record | None:
     """The record with ``fields`` merged, or None if it may not move (see ``transition``)."""
@@ -152,14 +156,14 @@ class RedisJobStore(JobStore):
         return True
 
     def active_ids(self) -> list[str]:
-        return sorted(m.decode() for m in self.redis.smembers(self.active_key))
+        return sorted(_text(m) for m in self.redis.smembers(self.active_key))  # type: ignore[union-attr]
 
     def remember(self, name: str, value: str | None) -> str | None:
         key = self._key(name, "idem")
         if value is not None and self.redis.set(key, value, nx=True, ex=self.ttl_s):
             return value
         stored = self.redis.get(key)
-        return None if stored is None else stored.decode()
+        return None if stored is None else _text(stored)  # type: ignore[arg-type]
 
     def last_beat(self, worker: str) -> float | None:
         seen = self.redis.get(self._key(worker, "worker"))

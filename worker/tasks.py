@@ -99,7 +99,7 @@ class ProgressReporter:
             return
         self.last = now
         fraction = min(max(float(fraction), 0.0), 1.0)
-        fields = {"progress": fraction} if self.write else {}
+        fields: dict[str, Any] = {"progress": fraction} if self.write else {}
         try:
             moved = self.store.transition(self.job_id, ACTIVE, **fields)
         except (redis.RedisError, OSError):  # store away longer than its retries: run on

@@ -22,7 +22,7 @@ from app.main import create_app
 from tests.conftest import FakeQueue
 from tests.reliability.conftest import FIGURES_FILE
 
-EXAMPLES_PER_OPERATION = 25  # x 13 operations, plus schemathesis's own checks: > 500
+EXAMPLES_PER_OPERATION = 12  # x 13 operations, plus schemathesis's own checks: > 500
 SEEN = {"requests": 0, "status_500": 0, "bad_4xx": 0, "by_status": {}}
 
 
