@@ -41,7 +41,7 @@ from celery.exceptions import SoftTimeLimitExceeded
 from celery.signals import worker_ready, worker_shutdown
 
 from app.core.config import get_settings
-from app.jobs import ACTIVE, JobStore, store_from_settings
+from app.jobs import ACTIVE, JobStore, Record, store_from_settings
 from app.queue import SIMULATE
 from solver.errors import SimulationError
 from solver.scenario import scenario_from_dict, threshold_search_from_dict
@@ -59,6 +59,7 @@ class JobCancelled(Exception):
 # a restarted worker (same node name) is a new incarnation whose jobs are not the old one's.
 INCARNATION = uuid.uuid4().hex[:8]
 REQUEUE = {"simulation": SIMULATE}  # kinds the reaper sends again, by task name
+THRESHOLD_UNIT = "ridesafe.threshold_unit"
 
 
 @lru_cache
@@ -176,6 +177,9 @@ def reap(store: JobStore, alive_s: float, send: Callable[[str, list[Any]], Any],
     sent = []
     for job_id in store.active_ids():
         record = store.get(job_id)
+        if record is not None and record["status"] == "running" and record["kind"] == \
+                "threshold_search":
+            sent += reap_runs(store, record, alive_s, send)
         if record is None or record["status"] != "running" or record["kind"] not in REQUEUE:
             continue
         claimant = record.get("worker")
@@ -191,6 +195,36 @@ def reap(store: JobStore, alive_s: float, send: Callable[[str, list[Any]], Any],
             log.warning("job %s: worker %s went silent; queued again", job_id, claimant)
             send(REQUEUE[record["kind"]], [job_id, record.get("request")])
             sent.append(job_id)
+    return sent
+
+
+def run_key(index: int) -> str:
+    """The search record's field naming the worker of run ``index``."""
+    return f"run{index}_worker"
+
+
+def reap_runs(store: JobStore, record: Record, alive_s: float,
+              send: Callable[[str, list[Any]], Any]) -> list[str]:
+    """Send again each run of a search whose worker went silent before storing its row
+    (the runs are planned again from the request: the plan is deterministic)."""
+    from solver.threshold import plan_units
+
+    job_id, done, units = record["id"], None, None
+    sent = []
+    for key, claimant in list(record.items()):
+        if not (key.startswith("run") and key.endswith("_worker") and claimant):
+            continue
+        index = int(key[3:-7])
+        done = store.units(job_id) if done is None else done
+        if index in done or alive(store, claimant, alive_s):
+            continue
+        if store.transition(job_id, frozenset({"running"}), expect={key: claimant}, **{key: None}):
+            units = plan_units(threshold_search_from_dict(record["request"])) if units is None \
+                else units
+            log.warning("search %s run %d: worker %s went silent; sent again", job_id, index,
+                        claimant)
+            send(THRESHOLD_UNIT, [job_id, index, units[index], record["request"]])
+            sent.append(f"{job_id}/{index}")
     return sent
 
 
@@ -279,12 +313,25 @@ def finish_run(store: JobStore, job_id: str, index: int, row: dict[str, Any],
     return True
 
 
+def start_run(store: JobStore, job_id: str, index: int, worker: str, alive_s: float) -> bool:
+    """Claim run ``index`` of a search for ``worker``, as :func:`start` claims a job."""
+    record = store.get(job_id)
+    if record is None or record["status"] not in ACTIVE or index in store.units(job_id):
+        return False
+    claimant = record.get(run_key(index))
+    if claimant not in (None, worker) and alive(store, claimant, alive_s):
+        return False
+    return store.transition(job_id, ACTIVE, expect={run_key(index): claimant},
+                            **{run_key(index): worker})
+
+
 def run_search_unit(store: JobStore, job_id: str, index: int, unit: dict[str, Any],
-                    spec: dict[str, Any], reporter: ProgressReporter) -> str:
+                    spec: dict[str, Any], reporter: ProgressReporter, worker: str = "local",
+                    alive_s: float = 10.0) -> str:
     """One run of a threshold search, recorded like a job of its own."""
     from solver.threshold import run_unit
 
-    if not store.transition(job_id, ACTIVE):
+    if not start_run(store, job_id, index, worker, alive_s):
         return "skipped"
     status, row = guarded(store, job_id, lambda: run_unit(unit, reporter))
     if status != "ok":
@@ -301,11 +348,13 @@ def threshold_search_task(job_id: str, spec: dict[str, Any]) -> int:
     return len(units)
 
 
-@celery_app.task(name="ridesafe.threshold_unit", bind=True, ignore_result=True)
+@celery_app.task(name=THRESHOLD_UNIT, bind=True, ignore_result=True)
 def threshold_unit_task(self: Any, job_id: str, index: int, unit: dict[str, Any],
                         spec: dict[str, Any]) -> str:
     return run_search_unit(job_store(), job_id, index, unit, spec,
-                           _reporter(self, job_id, write=False))
+                           _reporter(self, job_id, write=False),
+                           worker=worker_name(self.request.hostname),
+                           alive_s=get_settings().worker_alive_s)
 
 
 class Heartbeat(threading.Thread):

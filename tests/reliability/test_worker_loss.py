@@ -13,7 +13,7 @@ import time
 import httpx
 import pytest
 
-from tests.reliability.conftest import RUN, job_store_of, kill_tree, nodename, wait_all_end
+from tests.reliability.conftest import RUN, TINY, job_store_of, kill_tree, nodename, wait_all_end
 
 pytestmark = pytest.mark.integration
 N_JOBS, KILLS = 5, 2
@@ -58,3 +58,43 @@ def test_a_killed_worker_loses_no_job(make_processes, figures, backend):
     assert all(int((store.get(i) or {}).get("requeued") or 0) >= 1 for i in killed)
     for u in urls:
         assert httpx.get(f"{u}/result", timeout=10).json()["summary"]["governing"]
+
+
+SEARCH = {"base": {k: v for k, v in TINY.items() if k != "settlement"},
+          "speeds_kmh": [250, 300, 350], "transition_lengths_m": [20],
+          "settlements": [{"kind": "pier", "pier": 3}], "tolerance_mm": 5,
+          "max_amplitude_mm": 20}
+
+
+@pytest.mark.parametrize("backend", ["redis", "embedded"])
+def test_a_killed_worker_loses_no_run_of_a_threshold_search(make_processes, figures, backend):
+    procs = make_processes(backend)
+    workers = [procs.worker(), procs.worker()]
+    url = procs.api()
+    procs.wait_until_ready(url)
+    store = job_store_of(procs)
+    location = httpx.post(f"{url}/v1/threshold-searches", json=SEARCH, timeout=30).headers[
+        "Location"]
+    job_id = location.rsplit("/", 1)[1]
+
+    def a_run_under_way() -> tuple[int, str] | None:
+        record = store.get(job_id) or {}
+        done = store.units(job_id)
+        for key, claimant in record.items():
+            if key.startswith("run") and key.endswith("_worker") and claimant:
+                if int(key[3:-7]) not in done:
+                    return int(key[3:-7]), claimant
+        return None
+
+    index, claimant = procs.wait_for(a_run_under_way, 120, "a run of the search under way",
+                                     poll_s=0.05)
+    victim = next(w for w in workers if claimant.startswith(nodename(w) + "@"))
+    kill_tree(victim)
+    workers.append(procs.worker())
+    (final,) = wait_all_end(procs, [url + location], 240).values()
+    figures(f"search_worker_sigkill_{backend}", runs=final["runs_planned"],
+            runs_done=final["runs_done"], workers_killed=1,
+            runs_lost=final["runs_planned"] - final["runs_done"], status=final["status"])
+    assert final["status"] == "succeeded", (final, procs.log())
+    assert final["runs_done"] == final["runs_planned"] == 3
+    assert (store.get(job_id) or {})[f"run{index}_worker"] != claimant  # run again elsewhere

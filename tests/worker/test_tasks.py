@@ -190,3 +190,17 @@ def test_the_reaper_fails_a_run_past_the_hard_time_limit(store):
     record = store.get("job1")
     assert record["status"] == "failed" and record["error"]["code"] == "time_limit"
     assert store.active_ids() == []
+
+
+def test_a_search_run_is_claimed_once_and_given_up_by_a_silent_worker(store):
+    from worker.tasks import start_run
+
+    store.transition("job1", None, status="running", kind="threshold_search")
+    store.beat("w1")
+    assert start_run(store, "job1", 0, "w1", alive_s=5)
+    assert not start_run(store, "job1", 0, "w2", alive_s=5)  # w1 beats: a duplicate
+    assert start_run(store, "job1", 1, "w2", alive_s=5)  # another run is free
+    store.forget_worker("w1")
+    assert start_run(store, "job1", 0, "w2", alive_s=5)
+    store.add_unit("job1", 0, {"threshold_mm": 3.0})
+    assert not start_run(store, "job1", 0, "w3", alive_s=5)  # stored: never run again
