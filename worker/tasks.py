@@ -11,7 +11,7 @@ message unacknowledged (``acks_late`` + ``reject_on_worker_lost``), so Celery
 delivers it again. A whole worker killed (SIGKILL, a lost machine) leaves its
 job ``running`` under the worker's name, whose heartbeat then stops: every
 worker's heartbeat thread runs :func:`reap`, which puts such a simulation back
-to ``queued`` and sends it again (on Redis the broker would only redeliver it
+to ``queued`` and sends it again, and sends a search's orphaned runs again (on Redis the broker would only redeliver it
 after the visibility timeout; the embedded transport never would). Redelivery
 is idempotent: :func:`start` runs a job only if it is queued or its claimant
 is dead (or is this very worker, after a lost pool process), the result is
