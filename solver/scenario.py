@@ -115,6 +115,9 @@ class SolverSpec:
     girder_element_length_m: float = 1.0  # assumption; convergence shown in tests
     max_dofs: int = 200_000  # resource guard
     max_steps: int = 2_000_000  # resource guard
+    # interlayer springs separated by the settlement, in the dynamic run: "kept" (the seed's
+    # treatment) or "removed" (a hanging track, but without touch-down); docs/model.md
+    separated_springs: Literal["kept", "removed"] = "kept"
 
 
 @dataclass(frozen=True, slots=True)

@@ -377,7 +377,8 @@ def prepare_run(scenario: Scenario) -> RunSetup:
     geometry, extension = plan_run(scenario, train)
     line_model = build_line_model(scenario.line, scenario.solver, extension_m=extension)
     mapping = solve_mapping(line_model, scenario.settlement)
-    structure = line_model.structure(mapping.active)
+    removed = scenario.solver.separated_springs == "removed"
+    structure = line_model.structure(mapping.active if removed else None)
     return RunSetup(couple(structure, train), scenario_profile(scenario, structure, mapping),
                     geometry, mapping)
 

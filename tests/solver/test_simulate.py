@@ -150,3 +150,17 @@ def test_smooth_line_crosses_the_abutment_without_impact():
     force = np.asarray(result["time_histories"]["wheel_rail_force_kN"])
     static = result["summary"]["static_wheel_load_kN"]
     assert np.all(np.abs(force / static - 1.0) < 0.10), (force.min(), force.max())
+
+
+def test_separated_springs_are_kept_by_default_and_removed_on_request():
+    """Removing the separated springs lets the rail sink through its opening (no
+    touch-down is modelled): with pier 6 settled 20 mm the rail went 26 mm down
+    under the train and forces reached 778 kN. So the dynamic default keeps them."""
+    settled = {"settlement": {"kind": "pier", "pier": 6, "amplitude_mm": 10.0}}
+    kept = prepare_run(scenario_from_dict(settled))
+    removed = prepare_run(scenario_from_dict({**settled, "solver": {"separated_springs": "removed"}}))
+    assert not kept.mapping.active.all()
+    n_kept, n_removed = kept.model.system.K.nnz, removed.model.system.K.nnz
+    stiffness_kept = kept.model.system.K.diagonal().sum()
+    stiffness_removed = removed.model.system.K.diagonal().sum()
+    assert n_kept >= n_removed and stiffness_kept > stiffness_removed
