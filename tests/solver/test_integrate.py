@@ -166,3 +166,10 @@ def test_runaway_displacement_stops_with_time_and_step():
     with pytest.raises(DivergenceError) as err:
         integrate_fast(_wheel_on_rail(irr))
     assert 150 <= err.value.step <= 200
+
+
+@pytest.mark.parametrize("method", FACTORS)
+def test_singular_effective_stiffness_is_reported(method):
+    from solver.errors import SingularSystemError
+    with pytest.raises(SingularSystemError):
+        Factor(sp.csr_array(sp.diags([1.0, 0.0, 1.0])), method)
