@@ -312,6 +312,9 @@ def section_thresholds(run: Runner, fig: Figures, full: bool) -> list[str]:
                      "warnings"], rows), "",
              "Seed: pier 6 at 350 km/h → 28 mm; thresholds fall with speed and rise with "
              "transition length."]
+    if not full:
+        lines += ["", "Only the 350 km/h pier-6 row is run by default; `--full` runs the whole "
+                  "grid (2 kinds × 3 speeds × 3 lengths, about 14 runs each) for the trends."]
     series = []
     for kind in ("pier", "bending"):
         for length in sorted({r["transition_length_m"] for r in out["rows"]}):
