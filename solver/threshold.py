@@ -301,14 +301,12 @@ def run_unit(unit: dict[str, Any], progress: Progress | None = None, *,
     Returns the unit's identity (``unit``, ``row``, ``realization``, ``key``, ``seed``)
     and its :class:`ThresholdOutcome` as a dict.
     """
+    # Batched coarse scans (solver.batch.simulate_batch through ``evaluate_many``) stay off:
+    # on the small end-to-end case (tests/solver/test_threshold.py, bending 40 mm) the batch
+    # gave ΔP/P̄ 0.90 where simulate gives 0.53, so the verdicts would not be simulate's own.
     evaluate_many = None
     if simulator is None:
-        from solver.batch import simulate_batch  # the dynamics, imported when used
-        from solver.simulate import simulate as simulator
-
-        def evaluate_many(amplitudes_mm: list[float]) -> list[Evaluation]:
-            results = simulate_batch([at(a) for a in amplitudes_mm])
-            return [evaluation_from_summary(r["summary"]) for r in results]
+        from solver.simulate import simulate as simulator  # the dynamics, imported when used
     scenario = scenario_from_dict(unit["scenario"])
 
     def at(amplitude_mm: float) -> Scenario:
