@@ -20,6 +20,8 @@ import platform
 import resource
 import sys
 import time
+import tracemalloc
+from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -30,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_dynamics import per_call_s  # noqa: E402
 
-from solver.batch import simulate_batch  # noqa: E402
+from solver.batch import plan_groups, simulate_batch  # noqa: E402
 from solver.integrate import NEWMARK, Factor, integrate_batch, integrate_fast  # noqa: E402
 from solver.irregularity import build_irregularity  # noqa: E402
 from solver.scenario import IrregularitySpec, scenario_from_dict  # noqa: E402
@@ -52,25 +54,30 @@ def _k_eff(setup):
                                                   setup.geometry.dt_s)
 
 
-def linear_algebra(setup, repeats: int) -> list[dict]:
-    """Factor time, stored entries, solve time per column for blocks of 1, 4, 16 columns."""
+def linear_algebra(setup, repeats: int, rounds: int = 5) -> list[dict]:
+    """Factor time, stored entries, solve time per column for blocks of 1, 4, 16 columns.
+
+    Methods are interleaved over ``rounds`` and the best round kept (the machine is shared).
+    """
     A = _k_eff(setup)
     rng = np.random.default_rng(0)
-    rows = []
+    blocks = {k: rng.normal(size=(A.shape[0], k) if k > 1 else A.shape[0]) for k in (1, 4, 16)}
+    rows, factors = {}, {}
     for method in METHODS:
         try:
             t0 = time.perf_counter()
-            f = Factor(A, method)
-            factor_s = time.perf_counter() - t0
+            factors[method] = Factor(A, method)
+            rows[method] = {"method": method, "factor_s": time.perf_counter() - t0,
+                            "entries": factors[method].factor_nnz}
         except Exception as err:  # noqa: BLE001 - a missing optional solver is reported
-            rows.append({"method": method, "error": str(err)})
-            continue
-        row = {"method": method, "factor_s": factor_s, "entries": f.factor_nnz}
-        for k in (1, 4, 16):
-            b = rng.normal(size=(A.shape[0], k) if k > 1 else A.shape[0])
-            row[f"solve_{k}_ms"] = 1e3 * per_call_s(lambda f=f, b=b: f.solve(b), repeats) / k
-        rows.append(row)
-    return rows
+            rows[method] = {"method": method, "error": str(err)}
+    for _ in range(rounds):
+        for method, f in factors.items():
+            for k, b in blocks.items():
+                ms = 1e3 * per_call_s(lambda f=f, b=b: f.solve(b), repeats) / k
+                key = f"solve_{k}_ms"
+                rows[method][key] = min(rows[method].get(key, np.inf), ms)
+    return [rows[m] for m in METHODS]
 
 
 def _profiles(setup, k: int):
@@ -79,21 +86,23 @@ def _profiles(setup, k: int):
                                rail.x_min_m, rail.x_max_m - rail.x_min_m) for s in range(k)]
 
 
-def batching(setup, sizes: tuple[int, ...]) -> list[dict]:
-    """Cost per run per step, batched and one at a time (same factor, same runs)."""
+def batching(setup, sizes: tuple[int, ...], repeats: int) -> list[dict]:
+    """Cost per run per step, batched and one at a time (same factor, same runs; best of)."""
     factor = Factor(_k_eff(setup))
     steps = setup.geometry.n_steps
     out = []
     for k in sizes:
         runs = [run_input(setup.model, p, setup.geometry, "average_acceleration", 0)
                 for p in _profiles(setup, k)]
-        t0 = time.perf_counter()
-        integrate_batch(runs, factor=factor)
-        batch_s = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        for r in runs:
-            integrate_fast(r, factor=factor)
-        single_s = time.perf_counter() - t0
+        batch_s = single_s = np.inf
+        for _ in range(repeats):  # interleaved, best of: the machine is shared
+            t0 = time.perf_counter()
+            integrate_batch(runs, factor=factor)
+            batch_s = min(batch_s, time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            for r in runs:
+                integrate_fast(r, factor=factor)
+            single_s = min(single_s, time.perf_counter() - t0)
         out.append({"runs": k, "batched_ms": 1e3 * batch_s / (k * steps),
                     "single_ms": 1e3 * single_s / (k * steps), "speedup": single_s / batch_s})
     return out
@@ -103,9 +112,13 @@ def throughput(setup, repeats: int) -> dict:
     """DOF*steps/s of one coupled run and its per-step time over one bare solve pair."""
     factor = Factor(_k_eff(setup))
     run = run_input(setup.model, setup.profile, setup.geometry, "average_acceleration", 0)
-    hist = integrate_fast(run, factor=factor)
     b = np.random.default_rng(1).normal(size=setup.model.system.n_dof)
-    bare = per_call_s(lambda: factor.solve(b), repeats)
+    hist, bare = None, np.inf
+    for _ in range(2):  # interleaved, best of two: the machine is shared
+        h = integrate_fast(run, factor=factor)
+        if hist is None or h.counters["wall_s"] < hist.counters["wall_s"]:
+            hist = h
+        bare = min(bare, per_call_s(lambda: factor.solve(b), repeats))
     n, steps = setup.model.system.n_dof, run.n_steps
     per_step = float(hist.counters["wall_s"]) / steps
     return {"dofs": n, "steps": steps, "factorization": factor.method,
@@ -127,14 +140,27 @@ def _threshold_scenario(kind: str, speed_kmh: float, length_m: float, amplitude_
 
 def _timed_run(args) -> float:
     t0 = time.perf_counter()
-    simulate(_threshold_scenario(*args))
-    return time.perf_counter() - t0
+    out = simulate(_threshold_scenario(*args))
+    return time.perf_counter() - t0, out["meta"]["steps"]
 
 
-def coarse_scan(run: dict) -> dict:
-    """One search's coarse scan (8 amplitudes): batched by active set vs one at a time."""
-    scenarios = [_threshold_scenario("pier", 350.0, 20.0, a, run)
-                 for a in coarse_amplitudes(10.0, 80.0)]
+def coarse_groups() -> dict:
+    """How the seed's coarse scan (10..80 mm) splits into runs sharing a factor, per kind."""
+    out = {}
+    for kind in ("pier", "bending"):
+        scenarios = [_threshold_scenario(kind, 350.0, 20.0, a)
+                     for a in coarse_amplitudes(10.0, 80.0)]
+        groups = plan_groups(scenarios)
+        out[kind] = {"sizes": [len(g.indices) for g in groups],
+                     "separated": [g.setups[0].mapping.separated_springs for g in groups]}
+    return out
+
+
+def realisations(run: dict, k: int) -> dict:
+    """k irregularity draws at one amplitude (one active set): batched vs one at a time."""
+    base = _threshold_scenario("pier", 350.0, 20.0, 10.0, run)
+    scenarios = [replace(base, irregularity=IrregularitySpec(kind="psd", spectrum="china_hsr",
+                                                             seed=s)) for s in range(k)]
     t0 = time.perf_counter()
     batched = simulate_batch(scenarios)
     batch_s = time.perf_counter() - t0
@@ -142,37 +168,40 @@ def coarse_scan(run: dict) -> dict:
     for sc in scenarios:
         simulate(sc)
     single_s = time.perf_counter() - t0
-    return {"runs": len(scenarios), "groups": len({r["meta"]["batch"] for r in batched}),
-            "group_sizes": sorted((r["meta"]["batch"] for r in batched), reverse=True),
-            "batched_s": batch_s, "single_s": single_s, "speedup": single_s / batch_s,
-            "window": run}
+    return {"runs": k, "group": batched[0]["meta"]["batch"], "batched_s": batch_s,
+            "single_s": single_s, "speedup": single_s / batch_s, "window": run}
 
 
-def threshold_map(per_speed: int, workers: tuple[int, ...], coarse: dict) -> dict:
-    """Measured full-passage threshold-run times per speed and process count; map extrapolated."""
+def _full_steps(speed_kmh: float) -> int:
+    sc = _threshold_scenario("pier", speed_kmh, 20.0, 10.0)
+    return round(sc.run.distance_m / (speed_kmh / 3.6 * sc.solver.dt_s))
+
+
+def threshold_map(per_speed: int, workers: tuple[int, ...], run: dict) -> dict:
+    """Measured threshold-run cost per step for each speed and process count; map extrapolated.
+
+    Runs cover ``run`` (a window of the passage when given); their cost per step times the
+    full passage's steps gives the full run's time.
+    """
     speeds, lengths, kinds = (250.0, 300.0, 350.0), (20.0, 30.0, 40.0), ("pier", "bending")
-    n_coarse, n_bisect = len(coarse_amplitudes(10.0, 80.0)), bisection_steps(10.0, 0.5)
-    out: dict = {"evaluations_per_search": n_coarse + n_bisect,
-                 "units": len(speeds) * len(lengths) * 2, "by_workers": {}}
+    n_eval = len(coarse_amplitudes(10.0, 80.0)) + bisection_steps(10.0, 0.5)
+    out: dict = {"evaluations_per_search": n_eval, "units": len(speeds) * len(lengths) * 2,
+                 "by_workers": {}, "window": run}
     ctx = mp.get_context("spawn")
     for w in workers:
-        jobs = [(kinds[i % 2], v, lengths[i % 3], 5.0 + 10.0 * i) for v in speeds
+        jobs = [(kinds[i % 2], v, lengths[i % 3], 5.0 + 10.0 * i, run) for v in speeds
                 for i in range(per_speed * w)]
         t0 = time.perf_counter()
         with ctx.Pool(w) as pool:
-            times = pool.map(_timed_run, jobs)
+            timed = pool.map(_timed_run, jobs)
         wall = time.perf_counter() - t0
-        concurrency = sum(times) / wall
-        mean = {v: float(np.mean([t for (_, s, _, _), t in zip(jobs, times, strict=True)
-                                  if s == v])) for v in speeds}
-        per_speed_units = len(lengths) * len(kinds)
-        plain = sum(per_speed_units * (n_coarse + n_bisect) * t for t in mean.values())
-        batched = sum(per_speed_units * (n_coarse / coarse["speedup"] + n_bisect) * t
-                      for t in mean.values())
-        out["by_workers"][w] = {"runs": len(jobs), "wall_s": wall,
-                                "runs_per_min": 60 * len(jobs) / wall, "mean_run_s": mean,
-                                "map_extrapolated_s": plain / concurrency,
-                                "map_batched_extrapolated_s": batched / concurrency}
+        concurrency = sum(t for t, _ in timed) / wall  # runs in progress at once, on average
+        full = {v: float(np.mean([t / n for job, (t, n) in zip(jobs, timed, strict=True)
+                                  if job[1] == v])) * _full_steps(v) for v in speeds}
+        map_s = sum(len(lengths) * len(kinds) * n_eval * t for t in full.values()) / concurrency
+        out["by_workers"][w] = {"runs": len(jobs), "wall_s": wall, "concurrency": concurrency,
+                                "full_runs_per_min": 60 * concurrency / np.mean([*full.values()]),
+                                "full_run_s": full, "map_extrapolated_s": map_s}
     return out
 
 
@@ -180,12 +209,18 @@ def _memory_child(k: int, distance_m: float, queue) -> None:
     setup = _default_setup(distance_m)
     runs = [run_input(setup.model, p, setup.geometry, "average_acceleration", 0)
             for p in _profiles(setup, k)]
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    tracemalloc.start()
     integrate_batch(runs)
-    queue.put(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
+    traced = tracemalloc.get_traced_memory()[1] / 2**20
+    tracemalloc.stop()
+    queue.put({"rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+               "rss_before_mb": before, "stepping_mb": traced})
 
 
 def peak_memory(distance_m: float) -> dict:
-    """Peak resident set (MB) of a fresh worker process: 1 run and a batch of 16."""
+    """Peak resident set (MB) of a fresh worker process (1 run, a batch of 16) and the
+    stepping's own peak of Python/numpy allocations (tracemalloc)."""
     ctx = mp.get_context("spawn")
     out = {}
     for k in (1, 16):
@@ -247,35 +282,47 @@ def write(res: dict, args) -> str:
               f"**{t['ratio_bare']:.2f}** (target <= 1.5); the run's own solves "
               f"{t['in_run_solve_ms']:.3f} ms/step; {t['newton_per_step']:.2f} Newton "
               "iterations per step", ""]
-    m, c = res["threshold"], res["coarse"]
+    m, c, rz = res["threshold"], res["coarse"], res["realisations"]
+    window = (f"runs over a window {m['window']} of the passage, their cost per step times "
+              "the full passage's steps" if m["window"] else "full-passage runs")
     lines += ["## Threshold map of the seed (pier 6 and bending; 250/300/350 km/h; 20/30/40 m; "
               "0.5 mm)", "",
               f"{m['units']} searches x {m['evaluations_per_search']} runs each (8 coarse points "
               "to 80 mm + 5 bisections; one more at 0 mm where nothing is safe), each run the "
               "full default passage (256 m). Measured: real threshold runs (both kinds, "
-              "amplitudes 5-15 mm) on a pool of worker processes. **The map's wall time is "
-              "extrapolated** from the measured per-speed mean run time and the pool's measured "
-              "concurrency, not measured whole; 'batched' also applies the measured coarse-scan "
-              "speed-up below.", "",
-              "| workers | runs measured | wall s | runs/min | mean run s (250/300/350) | "
-              "map min, extrapolated | with batched coarse scan |",
+              f"amplitudes 5-15 mm), {window}, on a pool of worker processes. **The map's wall "
+              "time is extrapolated** from the per-speed full-run time and the pool's measured "
+              "concurrency (sum of run times / wall time), not measured whole.", "",
+              "| workers | runs measured | wall s | concurrency | full run s (250/300/350) | "
+              "full runs/min | map min, extrapolated |",
               "| --- | --- | --- | --- | --- | --- | --- |"]
     for w, r in m["by_workers"].items():
-        means = "/".join(f"{r['mean_run_s'][v]:.1f}" for v in (250.0, 300.0, 350.0))
-        lines.append(f"| {w} | {r['runs']} | {r['wall_s']:.1f} | {r['runs_per_min']:.2f} | "
-                     f"{means} | {r['map_extrapolated_s'] / 60:.1f} | "
-                     f"{r['map_batched_extrapolated_s'] / 60:.1f} |")
+        full = "/".join(f"{r['full_run_s'][v]:.1f}" for v in (250.0, 300.0, 350.0))
+        lines.append(f"| {w} | {r['runs']} | {r['wall_s']:.1f} | {r['concurrency']:.2f} | "
+                     f"{full} | {r['full_runs_per_min']:.2f} | "
+                     f"{r['map_extrapolated_s'] / 60:.1f} |")
     ws = sorted(m["by_workers"])
     if len(ws) == 2:
-        ratio = m["by_workers"][ws[1]]["runs_per_min"] / m["by_workers"][ws[0]]["runs_per_min"]
-        lines += ["", f"Throughput {ws[1]} vs {ws[0]} processes: **{ratio:.2f}x**."]
-    lines += ["", f"Coarse scan of one search (pier 6, 350 km/h, 20 m; {c['runs']} amplitudes; "
-                  f"window {c['window']} for time): grouped by interlayer active set into groups "
-                  f"of {c['group_sizes']} runs; batched {c['batched_s']:.1f} s vs one at a time "
-                  f"{c['single_s']:.1f} s: **{c['speedup']:.2f}x**."]
+        a, b = (m["by_workers"][w]["full_runs_per_min"] for w in ws)
+        lines += ["", f"Throughput {ws[1]} vs {ws[0]} processes: **{b / a:.2f}x** (runs/min)."]
+    lines += ["", "Batching in the threshold map: the coarse scan (10-80 mm, 350 km/h) splits into "
+                  f"groups of {c['pier']['sizes']} (pier 6) and {c['bending']['sizes']} (bending) "
+                  "runs sharing a factor, because every amplitude separates a different number of "
+                  f"interlayer springs (pier 6: {c['pier']['separated']}; bending: "
+                  f"{c['bending']['separated']}): settlement amplitudes do not share K_eff. "
+                  "Irregularity draws at one amplitude do: "
+                  f"{rz['runs']} draws (pier 6, 10 mm, window {rz['window']}) in one group of "
+                  f"{rz['group']}: batched {rz['batched_s']:.1f} s vs one at a time "
+                  f"{rz['single_s']:.1f} s, **{rz['speedup']:.2f}x** (model building and mapping "
+                  "included)."]
     mem = res["memory"]
     lines += ["", "## Peak memory of a worker (fresh process, ru_maxrss)", "",
-              f"- default model, one run: {mem[1]:.0f} MB; batch of 16: {mem[16]:.0f} MB", ""]
+              "- whole worker (model, mapping, stepping), peak RSS: one run "
+              f"{mem[1]['rss_mb']:.0f} MB, batch of 16 {mem[16]['rss_mb']:.0f} MB (before stepping "
+              f"{mem[1]['rss_before_mb']:.0f} / {mem[16]['rss_before_mb']:.0f} MB)",
+              f"- the stepping itself (tracemalloc peak, numpy arrays; CHOLMOD's factor not "
+              f"traced): one run {mem[1]['stepping_mb']:.1f} MB, batch of 16 "
+              f"{mem[16]['stepping_mb']:.1f} MB", ""]
     text = "\n".join(lines)
     RESULTS.write_text(text)
     return text
@@ -290,13 +337,15 @@ def main() -> None:
     res = {"batch_steps": setup.geometry.n_steps}
     res["linear_algebra"] = linear_algebra(setup, 30 if quick else 100)
     print("linear algebra done", flush=True)
-    res["batching"] = batching(setup, (1, 4, 8, 16))
+    res["batching"] = batching(setup, (1, 4, 8, 16), 3)
     print("batching done", flush=True)
     res["throughput"] = throughput(_default_setup(30.0 if quick else 120.0), 100)
     print("throughput done", flush=True)
-    res["coarse"] = coarse_scan({"start_m": 150.0, "distance_m": 12.0 if quick else 40.0})
-    print("coarse scan done", flush=True)
-    res["threshold"] = threshold_map(1, (1, 2), res["coarse"])
+    res["coarse"] = coarse_groups()
+    res["realisations"] = realisations({"start_m": 150.0, "distance_m": 12.0 if quick else 40.0}, 8)
+    print("realisations done", flush=True)
+    res["threshold"] = threshold_map(1, (1, 2), {"start_m": 90.0, "distance_m": 40.0}
+                                     if quick else {})
     print("threshold done", flush=True)
     res["memory"] = peak_memory(2.0 if quick else 10.0)
     print(write(res, args))
