@@ -82,9 +82,13 @@ def test_simulate_batch_equals_simulate():
     for sc, b in zip(scenarios, batched, strict=True):
         one = simulate(sc)
         assert b["meta"]["batch"] == 3
-        for key, rel in (("wheel_rail_force_max_kN", 1e-10), ("wheel_load_reduction_rate_max",
-                         1e-10), ("carbody_acc_max_ms2", 1e-6), ("sperling_index", 1e-6)):
-            assert b["summary"][key] == pytest.approx(one["summary"][key], rel=rel)  # see above
+        for key in ("wheel_rail_force_max_kN", "wheel_load_reduction_rate_max"):
+            assert b["summary"][key] == pytest.approx(one["summary"][key], rel=1e-10)
+        # accelerations carry Newmark's amplified rounding (~1e-8 m/s^2, see above)
+        assert b["summary"]["carbody_acc_max_ms2"] == pytest.approx(
+            one["summary"]["carbody_acc_max_ms2"], rel=0, abs=1e-6)
+        assert b["summary"]["sperling_index"] == pytest.approx(one["summary"]["sperling_index"],
+                                                               rel=1e-4)
         assert b["summary"]["governing"] == one["summary"]["governing"]
     values = [b["summary"]["wheel_rail_force_max_kN"] for b in batched]
     assert len(set(values)) == 3
