@@ -6,9 +6,11 @@ Runs can share a factorisation only if they share the effective stiffness, so
 1. by everything that builds the line model, the train and the time grid
    (``line``, ``solver``, ``vehicle``, ``train``, ``speed_kmh``, ``run``): these
    share one line model and one run geometry;
-2. within that, by the interlayer **active set** the settlement mapping leaves
-   (SPEC 2.2): a settlement that separates a compression-only spring changes K,
-   so two amplitudes share a factor only while they separate the same springs.
+2. within that, by the interlayer state of the dynamic run
+   (:func:`solver.simulate.run_active_set`): by default every spring is kept and
+   all settlements share K; with ``solver.separated_springs = "removed"`` a
+   settlement that separates a compression-only spring changes K, so two
+   amplitudes share a factor only while they separate the same springs.
 
 Settlement kind, pier and amplitude, the irregularity (kind, seed, ...), the
 limits and the outputs may differ inside a group. Each group is one call of
@@ -36,6 +38,7 @@ from solver.simulate import (
     dynamic_result,
     field_every,
     plan_run,
+    run_active_set,
     run_input,
     scenario_profile,
 )
@@ -77,9 +80,12 @@ def plan_groups(scenarios: list[Scenario]) -> list[BatchGroup]:
         by_active: dict[bytes, list[tuple[int, MappingResult]]] = {}
         for i in indices:
             mapping = solve_mapping(line_model, scenarios[i].settlement)
-            by_active.setdefault(mapping.active.tobytes(), []).append((i, mapping))
+            active = run_active_set(scenarios[i], mapping)
+            by_active.setdefault(b"all" if active is None else active.tobytes(), []).append(
+                (i, mapping))
         for members in by_active.values():
-            model = couple(line_model.structure(members[0][1].active), train)
+            i0, mapping0 = members[0]
+            model = couple(line_model.structure(run_active_set(scenarios[i0], mapping0)), train)
             setups = tuple(RunSetup(model, scenario_profile(scenarios[i], model.structure, mp),
                                     geometry, mp) for i, mp in members)
             groups.append((members[0][0], BatchGroup(tuple(i for i, _ in members), setups)))

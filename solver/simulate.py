@@ -371,14 +371,19 @@ class RunSetup:
     mapping: MappingResult
 
 
+def run_active_set(scenario: Scenario, mapping: MappingResult) -> NDArray[np.bool_] | None:
+    """Interlayer state of the dynamic run: the mapping's (``separated_springs = "removed"``)
+    or every spring kept (None, the default); the batch groups runs by it."""
+    return mapping.active if scenario.solver.separated_springs == "removed" else None
+
+
 def prepare_run(scenario: Scenario) -> RunSetup:
     """Vehicle, line model with the mapping's interlayer state, irregularity, run geometry."""
     train = build_train(resolve_vehicle(scenario.vehicle), scenario.train.cars)
     geometry, extension = plan_run(scenario, train)
     line_model = build_line_model(scenario.line, scenario.solver, extension_m=extension)
     mapping = solve_mapping(line_model, scenario.settlement)
-    removed = scenario.solver.separated_springs == "removed"
-    structure = line_model.structure(mapping.active if removed else None)
+    structure = line_model.structure(run_active_set(scenario, mapping))
     return RunSetup(couple(structure, train), scenario_profile(scenario, structure, mapping),
                     geometry, mapping)
 

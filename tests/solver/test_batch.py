@@ -60,24 +60,27 @@ def test_runs_that_do_not_share_the_model_are_refused(default_setup):
         integrate_batch(runs)
 
 
-def test_groups_follow_the_model_and_the_interlayer_active_set():
-    pier = [_scenario(settlement={"kind": "pier", "pier": 3, "amplitude_mm": a})
-            for a in (0.0, 1.0, 40.0)]
-    faster = _scenario(speed_kmh=300.0, settlement={"kind": "pier", "pier": 3, "amplitude_mm": 1.0})
-    scenarios = [*pier, faster]
-    assert model_key(pier[0]) == model_key(pier[2]) != model_key(faster)
+def test_groups_follow_the_model_and_the_interlayer_state():
+    def pier(a, **over):
+        return _scenario(settlement={"kind": "pier", "pier": 3, "amplitude_mm": a}, **over)
+
+    kept = [pier(a) for a in (0.0, 1.0, 40.0)]  # default: separated springs kept, K unchanged
+    faster = pier(1.0, speed_kmh=300.0)
+    removed = [pier(a, solver={"separated_springs": "removed"}) for a in (0.0, 1.0, 40.0)]
+    scenarios = [*kept, faster, *removed]
+    assert model_key(kept[0]) == model_key(kept[2]) != model_key(faster) != model_key(removed[0])
     groups = plan_groups(scenarios)
-    active = [g.setups[0].mapping.separated_springs for g in groups]
-    # 0 and 1 mm separate no spring (one factor); 40 mm lifts the bearings off; other speed apart
-    assert [g.indices for g in groups] == [(0, 1), (2,), (3,)]
-    assert active[0] == 0 and active[1] > 0
-    assert groups[0].setups[0].model is groups[0].setups[1].model
+    # removed springs: 0 and 1 mm separate none (one factor); 40 mm lifts the bearings off
+    assert [g.indices for g in groups] == [(0, 1, 2), (3,), (4, 5), (6,)]
+    assert groups[3].setups[0].mapping.separated_springs > 0
+    assert groups[0].setups[0].model is groups[0].setups[2].model
 
 
 def test_simulate_batch_equals_simulate():
-    scenarios = [_scenario(settlement={"kind": "pier", "pier": 3, "amplitude_mm": a},
+    run = {"start_m": 150.0, "distance_m": 4.0}  # over the bridge end, into the transition
+    scenarios = [_scenario(run=run, settlement={"kind": kind, "pier": 6, "amplitude_mm": a},
                            irregularity={"kind": "psd", "spectrum": "china_hsr", "seed": seed})
-                 for a, seed in ((0.0, 1), (1.0, 2), (2.0, 3))]
+                 for kind, a, seed in (("pier", 0.0, 1), ("pier", 20.0, 2), ("bending", 40.0, 3))]
     batched = simulate_batch(scenarios)
     for sc, b in zip(scenarios, batched, strict=True):
         one = simulate(sc)
