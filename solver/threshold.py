@@ -301,12 +301,17 @@ def run_unit(unit: dict[str, Any], progress: Progress | None = None, *,
     Returns the unit's identity (``unit``, ``row``, ``realization``, ``key``, ``seed``)
     and its :class:`ThresholdOutcome` as a dict.
     """
-    # Batched coarse scans (solver.batch.simulate_batch through ``evaluate_many``) stay off:
-    # on the small end-to-end case (tests/solver/test_threshold.py, bending 40 mm) the batch
-    # gave ΔP/P̄ 0.90 where simulate gives 0.53, so the verdicts would not be simulate's own.
+    # The coarse scan is stepped in batches sharing a factor (solver.batch.simulate_batch
+    # groups runs by the interlayer state prepare_run builds, so verdicts are simulate's own;
+    # tests/solver/test_batch.py compares them, bending 40 mm included).
     evaluate_many = None
     if simulator is None:
-        from solver.simulate import simulate as simulator  # the dynamics, imported when used
+        from solver.batch import simulate_batch  # the dynamics, imported when used
+        from solver.simulate import simulate as simulator
+
+        def evaluate_many(amplitudes_mm: list[float]) -> list[Evaluation]:
+            return [evaluation_from_summary(r["summary"])
+                    for r in simulate_batch([at(a) for a in amplitudes_mm])]
     scenario = scenario_from_dict(unit["scenario"])
 
     def at(amplitude_mm: float) -> Scenario:
