@@ -21,7 +21,6 @@ import resource
 import sys
 import time
 import tracemalloc
-from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -156,11 +155,10 @@ def coarse_groups() -> dict:
     return out
 
 
-def realisations(run: dict, k: int) -> dict:
-    """k irregularity draws at one amplitude (one active set): batched vs one at a time."""
-    base = _threshold_scenario("pier", 350.0, 20.0, 10.0, run)
-    scenarios = [replace(base, irregularity=IrregularitySpec(kind="psd", spectrum="china_hsr",
-                                                             seed=s)) for s in range(k)]
+def coarse_scan(run: dict) -> dict:
+    """One search's coarse scan (pier 6, 350 km/h, 20 m): batched vs one at a time."""
+    scenarios = [_threshold_scenario("pier", 350.0, 20.0, a, run)
+                 for a in coarse_amplitudes(10.0, 80.0)]
     t0 = time.perf_counter()
     batched = simulate_batch(scenarios)
     batch_s = time.perf_counter() - t0
@@ -168,7 +166,7 @@ def realisations(run: dict, k: int) -> dict:
     for sc in scenarios:
         simulate(sc)
     single_s = time.perf_counter() - t0
-    return {"runs": k, "group": batched[0]["meta"]["batch"], "batched_s": batch_s,
+    return {"runs": len(scenarios), "group": batched[0]["meta"]["batch"], "batched_s": batch_s,
             "single_s": single_s, "speedup": single_s / batch_s, "window": run}
 
 
@@ -177,14 +175,15 @@ def _full_steps(speed_kmh: float) -> int:
     return round(sc.run.distance_m / (speed_kmh / 3.6 * sc.solver.dt_s))
 
 
-def threshold_map(per_speed: int, workers: tuple[int, ...], run: dict) -> dict:
+def threshold_map(per_speed: int, workers: tuple[int, ...], run: dict, speedup: float) -> dict:
     """Measured threshold-run cost per step for each speed and process count; map extrapolated.
 
     Runs cover ``run`` (a window of the passage when given); their cost per step times the
     full passage's steps gives the full run's time.
     """
     speeds, lengths, kinds = (250.0, 300.0, 350.0), (20.0, 30.0, 40.0), ("pier", "bending")
-    n_eval = len(coarse_amplitudes(10.0, 80.0)) + bisection_steps(10.0, 0.5)
+    n_coarse = len(coarse_amplitudes(10.0, 80.0))
+    n_eval = n_coarse + bisection_steps(10.0, 0.5)
     out: dict = {"evaluations_per_search": n_eval, "units": len(speeds) * len(lengths) * 2,
                  "by_workers": {}, "window": run}
     ctx = mp.get_context("spawn")
@@ -199,9 +198,13 @@ def threshold_map(per_speed: int, workers: tuple[int, ...], run: dict) -> dict:
         full = {v: float(np.mean([t / n for job, (t, n) in zip(jobs, timed, strict=True)
                                   if job[1] == v])) * _full_steps(v) for v in speeds}
         map_s = sum(len(lengths) * len(kinds) * n_eval * t for t in full.values()) / concurrency
+        n_batched = n_eval - n_coarse + n_coarse / speedup  # coarse scan stepped as one batch
+        map_b = sum(len(lengths) * len(kinds) * n_batched * t for t in full.values())
+        map_b /= concurrency
         out["by_workers"][w] = {"runs": len(jobs), "wall_s": wall, "concurrency": concurrency,
                                 "full_runs_per_min": 60 * concurrency / np.mean([*full.values()]),
-                                "full_run_s": full, "map_extrapolated_s": map_s}
+                                "full_run_s": full, "map_extrapolated_s": map_s,
+                                "map_batched_s": map_b}
     return out
 
 
@@ -294,27 +297,29 @@ def write(res: dict, args) -> str:
               "time is extrapolated** from the per-speed full-run time and the pool's measured "
               "concurrency (sum of run times / wall time), not measured whole.", "",
               "| workers | runs measured | wall s | concurrency | full run s (250/300/350) | "
-              "full runs/min | map min, extrapolated |",
-              "| --- | --- | --- | --- | --- | --- | --- |"]
+              "full runs/min | map min, extrapolated | coarse scan batched |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for w, r in m["by_workers"].items():
         full = "/".join(f"{r['full_run_s'][v]:.1f}" for v in (250.0, 300.0, 350.0))
         lines.append(f"| {w} | {r['runs']} | {r['wall_s']:.1f} | {r['concurrency']:.2f} | "
                      f"{full} | {r['full_runs_per_min']:.2f} | "
-                     f"{r['map_extrapolated_s'] / 60:.1f} |")
+                     f"{r['map_extrapolated_s'] / 60:.1f} | {r['map_batched_s'] / 60:.1f} |")
     ws = sorted(m["by_workers"])
     if len(ws) == 2:
         a, b = (m["by_workers"][w]["full_runs_per_min"] for w in ws)
         lines += ["", f"Throughput {ws[1]} vs {ws[0]} processes: **{b / a:.2f}x** (runs/min)."]
-    lines += ["", "Batching in the threshold map: the coarse scan (10-80 mm, 350 km/h) splits into "
+    same = all(len(v["sizes"]) == 1 for v in c.values())
+    why = ("separated interlayer springs are kept in the dynamic run by default, so K_eff "
+           "does not depend on the settlement" if same else
+           "every amplitude separates a different number of interlayer springs (pier 6: "
+           f"{c['pier']['separated']}; bending: {c['bending']['separated']})")
+    lines += ["", "Batching in the threshold map: the coarse scan (10-80 mm, 350 km/h) forms "
                   f"groups of {c['pier']['sizes']} (pier 6) and {c['bending']['sizes']} (bending) "
-                  "runs sharing a factor, because every amplitude separates a different number of "
-                  f"interlayer springs (pier 6: {c['pier']['separated']}; bending: "
-                  f"{c['bending']['separated']}): settlement amplitudes do not share K_eff. "
-                  "Irregularity draws at one amplitude do: "
-                  f"{rz['runs']} draws (pier 6, 10 mm, window {rz['window']}) in one group of "
-                  f"{rz['group']}: batched {rz['batched_s']:.1f} s vs one at a time "
-                  f"{rz['single_s']:.1f} s, **{rz['speedup']:.2f}x** (model building and mapping "
-                  "included)."]
+                  f"runs sharing a factor: {why}. Measured coarse scan of one search (pier 6, "
+                  f"{rz['runs']} amplitudes, window {rz['window']}) in a group of {rz['group']}: "
+                  f"batched {rz['batched_s']:.1f} s vs one at a time {rz['single_s']:.1f} s, "
+                  f"**{rz['speedup']:.2f}x** (model building and mapping included); the last "
+                  "column applies it to the map."]
     mem = res["memory"]
     lines += ["", "## Peak memory of a worker (fresh process, ru_maxrss)", "",
               "- whole worker (model, mapping, stepping), peak RSS: one run "
@@ -342,10 +347,10 @@ def main() -> None:
     res["throughput"] = throughput(_default_setup(30.0 if quick else 120.0), 100)
     print("throughput done", flush=True)
     res["coarse"] = coarse_groups()
-    res["realisations"] = realisations({"start_m": 150.0, "distance_m": 12.0 if quick else 40.0}, 8)
-    print("realisations done", flush=True)
+    res["realisations"] = coarse_scan({"start_m": 150.0, "distance_m": 12.0 if quick else 40.0})
+    print("coarse scan done", flush=True)
     res["threshold"] = threshold_map(1, (1, 2), {"start_m": 90.0, "distance_m": 40.0}
-                                     if quick else {})
+                                     if quick else {}, res["realisations"]["speedup"])
     print("threshold done", flush=True)
     res["memory"] = peak_memory(2.0 if quick else 10.0)
     print(write(res, args))
