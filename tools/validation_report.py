@@ -16,6 +16,7 @@ Not part of the test run.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import sys
 import time
@@ -40,13 +41,23 @@ class MissingCase(Exception):
     """A case is not in the cache and ``--cached-only`` forbids running it."""
 
 
+def solver_fingerprint() -> str:
+    """Hash of the solver's source: a cached case is reused only by the same solver."""
+    digest = hashlib.sha256()
+    for path in sorted((ROOT / "solver").rglob("*.py")):
+        digest.update(path.relative_to(ROOT).as_posix().encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:12]
+
+
 class Runner:
-    """Runs (or loads from the cache) each named case."""
+    """Runs (or loads from the cache) each named case, keyed by the solver's fingerprint."""
 
     def __init__(self, cache: Path, fresh: bool, solver: dict[str, Any] | None = None,
                  cached_only: bool = False) -> None:
         self.cache, self.fresh, self.solver = cache, fresh, solver
         self.cached_only = cached_only
+        self.cache = cache = cache / solver_fingerprint()
         cache.mkdir(parents=True, exist_ok=True)
         self.wall_s: dict[str, float] = {}
 
