@@ -26,7 +26,8 @@ def broker_settings(settings: Settings) -> dict[str, Any]:
         }
     messages = Path(settings.data_dir) / "broker"
     results = Path(settings.data_dir) / "results"
-    for folder in (messages, results):
+    control = Path(settings.data_dir) / "control"  # kombu's exchange tables; default is ./control
+    for folder in (messages, results, control):
         folder.mkdir(parents=True, exist_ok=True)
     return {
         "broker_url": "filesystem://",
@@ -35,6 +36,7 @@ def broker_settings(settings: Settings) -> dict[str, Any]:
             "data_folder_in": str(messages),
             "data_folder_out": str(messages),
             "processed_folder": str(messages),
+            "control_folder": str(control),
             "store_processed": False,
             "polling_interval": 0.2,
         },

@@ -28,6 +28,8 @@ def test_embedded_deployment_uses_files_under_the_data_dir(tmp_path):
     assert conf.result_backend == f"file://{tmp_path / 'results'}"
     options = conf.broker_transport_options
     assert options["data_folder_in"] == options["data_folder_out"] == str(tmp_path / "broker")
+    # kombu's exchange tables default to ./control in the working directory
+    assert options["control_folder"] == str(tmp_path / "control")
 
 
 def test_the_api_side_imports_neither_solver_nor_scipy():
