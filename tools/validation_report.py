@@ -379,11 +379,13 @@ def section_hanging(run: Runner) -> list[str]:
             "wheel_load_reduction_rate_max", "carbody_acc_max_ms2", "safe"]
     return ["## 6b. Separated interlayer springs in the dynamic run (pier 6, 20 mm, 350 km/h)", "",
             f"The mapping separates {res['separated_springs']} of {res['n_springs']} springs. "
-            "SPEC 2.2 keeps them removed in the dynamic run (a step beyond the seed); the seed "
-            "keeps the structure intact and feeds only the rail deformation. In a linear model a "
-            "removed spring never re-closes, so where the track lifted off it stays unsupported "
-            "under the wheels:", "",
-            *table(["index", "separated springs removed (default)", "all springs kept (seed)"],
+            "SPEC 2.2 asks that they stay removed in the dynamic run (a step beyond the seed); "
+            "the seed keeps the structure intact and feeds only the rail deformation. A removed "
+            "spring never re-closes in this model (no touch-down yet), so where the track lifted "
+            "off it stays unsupported under the wheels, and the rail sinks far past its opening. "
+            "The dynamic default is therefore `solver.separated_springs = \"kept\"` "
+            "(docs/model.md):", "",
+            *table(["index", "separated springs removed", "all springs kept (seed; default)"],
                    [[k, res["removed"][k], res["kept"][k]] for k in keys]), ""]
 
 
