@@ -15,8 +15,10 @@ from pathlib import Path
 from typing import Any
 
 # seed Fig. 10 gives an "initial vertical irregularity" without its spectrum; assumption:
-# a draw of the Chinese ballastless spectrum (REFERENCE section 4) over 1-120 m, seed 1
-IRREGULAR = {"kind": "psd", "spectrum": "china_hsr", "seed": 1, "wavelength_band_m": [1, 120]}
+# a draw of the Chinese ballastless spectrum (REFERENCE section 4) over 2-120 m, seed 1: the
+# spectrum is defined for 2-200 m; extrapolated down to 1 m its short waves drive an ~80 Hz
+# wheel-track resonance on the seed's stiff fasteners that unloads the wheels on any line
+IRREGULAR = {"kind": "psd", "spectrum": "china_hsr", "seed": 1, "wavelength_band_m": [2, 120]}
 PICTURES = {"time_histories": True, "decimate": 10, "s_transform": True, "rail_space_time": True}
 
 

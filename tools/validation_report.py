@@ -394,8 +394,11 @@ DIFFERENCES = """## 7. Why our numbers differ from the seed's
 - **Vehicle.** The seed takes its train parameters from its Ref. [31] without listing them; we
   use the CRH2-class set of REFERENCE §1 (static wheel load 61.7 kN).
 - **Irregularity.** The seed's Fig. 10 irregularity is not given as data; where the seed adds
-  it we use a Chinese ballastless-spectrum draw (TB/T 3352-2014, 1–120 m, seed 1), so
-  irregular cases differ sample by sample.
+  it we use a Chinese ballastless-spectrum draw (TB/T 3352-2014, 2–120 m, seed 1), so
+  irregular cases differ sample by sample. The spectrum is defined for 2–200 m; extrapolated
+  down to 1 m its short waves drive an ~80 Hz wheel–track oscillation on the seed's stiff
+  fasteners that unloads the wheels even on an unsettled line (ΔP/P̄ = 1.0, against 0.23 over
+  2–120 m), so the report keeps to the spectrum's own range.
 - **Per-rail 2D model.** One rail and half the vehicle and structure (docs/model.md); the
   seed's own split of CA-mortar stiffness and soil thickness is not stated.
 - **Fastener stiffness.** The seed's 3.7e8 N/m is an order above the literature's 4–6e7 N/m;
