@@ -353,8 +353,6 @@ def scenario_profile(scenario: Scenario, structure: Structure, mapping: MappingR
     return SumProfile((FunctionProfile(mapping.rail_irregularity_m), geometric))
 
 
-_scenario_profile = scenario_profile  # the name tools/validation_report.py uses
-
 
 def _settlement_profile(mapping: MappingResult) -> dict[str, Any]:
     profile = mapping.to_json()["settlement_profile"]
