@@ -41,6 +41,7 @@ RUNAWAY_M = 1.0  # assumption: any displacement beyond 1 m means the run has div
 NEWTON_TOL_M = 1e-14  # contact-compression step below which Newton has converged, m
 NEWTON_MAX_ITER = 40
 BLOCK_NODES = 32  # rail nodes whose K_eff^-1 columns are computed together (one multi-RHS solve)
+FLEX_CHUNK = 64  # time levels whose contact flexibilities are computed together (vectorised)
 _gemv = la.get_blas_funcs("gemv", dtype=np.float64)
 _gemm = la.get_blas_funcs("gemm", dtype=np.float64)
 try:  # optional: CHOLMOD through scikit-sparse (extra "fast"); the LAPACK/SuperLU paths remain
@@ -254,8 +255,7 @@ class _ContactCoupler:
         self.wheel_col = np.searchsorted(support, path.dofs[:, :, 4])  # (n_t, m)
         self.column_solves = wheel.size
         self.m = path.n_contacts
-        self._W = np.zeros((4 * self.m, self.m))  # block-diagonal rail coefficients
-        self._w_rows, self._w_cols = np.arange(4 * self.m), np.repeat(np.arange(self.m), 4)
+        self._F, self._F0, self._F1 = np.zeros((0, self.m, self.m)), 0, 0
 
     def _solve(self, dofs: NDArray[np.int64]) -> NDArray[np.float64]:
         rhs = np.zeros((self.buf.shape[1], dofs.size))
@@ -270,26 +270,64 @@ class _ContactCoupler:
         self.column_solves += dofs.size
         self.owner[s] = b
 
+    def _chunk(self, s0: int) -> None:
+        """Flexibilities of the time levels from ``s0`` on, computed together.
+
+        Up to FLEX_CHUNK levels whose rail blocks all fit in the ring at once (their
+        block range is at most ``cap``), so every block they need is loaded first and
+        stays resident while those levels are stepped.
+        """
+        s1 = min(s0 + FLEX_CHUNK, self.block.shape[0])
+        blocks = self.block[s0:s1]
+        span = (np.maximum.accumulate(blocks.max(axis=1))
+                - np.minimum.accumulate(blocks.min(axis=1)) + 1)
+        s1 = s0 + max(1, int(np.searchsorted(span > self.cap, True)))
+        needed = np.unique(self.block[s0:s1])
+        for b in needed[self.owner[needed % self.cap] != needed]:
+            self._load(int(b))
+        L, m = s1 - s0, self.m
+        rail = self.buf[self.rows[s0:s1][:, :, None], self.rail_dofs_flat[s0:s1][:, None, :]]
+        c = self.path.coeff[s0:s1, :, :4]  # (L, m, 4)
+        half = (rail.reshape(L, m, 4, m, 4) * c[:, None, None, :, :]).sum(axis=-1)
+        F = (half * c[:, :, :, None]).sum(axis=2)  # F[l, j, i] = c_j K^-1 c_i^T
+        F += self.wheel_rows[self.wheel_index[s0:s1][:, :, None],
+                             self.wheel_col[s0:s1][:, None, :]]  # wheel coefficient +1
+        self._F, self._F0, self._F1 = F, s0, s1
+
     def flexibility(self, step: int) -> NDArray[np.float64]:
-        """(m, m) F_ij = c_i K_eff^-1 c_j^T at this time level (loads blocks as needed)."""
-        blocks = self.block[step]
-        if np.any(self.owner[blocks % self.cap] != blocks):
-            for b in np.unique(blocks[self.owner[blocks % self.cap] != blocks]):
-                self._load(int(b))
-        rail = self.buf[self.rows[step][:, None], self.rail_dofs_flat[step]]  # [(j,b), (i,a)]
-        self._W[self._w_rows, self._w_cols] = self.path.coeff[step, :, :4].ravel()
-        F = self._W.T @ rail @ self._W  # F[j, i]; symmetric
-        wheel = self.wheel_rows[self.wheel_index[step]][:, self.wheel_col[step]]
-        return F + wheel  # the wheel coefficient is +1; rail-wheel blocks of K_eff^-1 vanish
+        """(m, m) F_ji = c_j K_eff^-1 c_i^T at this time level (loads blocks as needed).
+
+        The rail-wheel blocks of K_eff^-1 vanish (checked at construction), so F is the
+        rail part through the Hermite weights plus the wheels' own block.
+        """
+        if not self._F0 <= step < self._F1:
+            self._chunk(step)
+        return self._F[step - self._F0]
 
     def influence(self, step: int, out: NDArray[np.float64]) -> NDArray[np.float64]:
         """(n, m) columns K_eff^-1 c_i^T of this time level, written into ``out`` (column-major)."""
         coeff = self.path.coeff[step]
-        out.fill(0.0)
-        out[self.support] = self.wheel_rows[self.wheel_index[step]].T  # wheel coefficient +1
-        for i, r0 in enumerate(self.row0[step]):
-            _gemv(1.0, self.buf[r0:r0 + 4].T, coeff[i, :4], 1.0, out[:, i], overwrite_y=True)
+        for i, r0 in enumerate(self.row0[step]):  # beta = 0: each column overwritten whole
+            _gemv(1.0, self.buf[r0:r0 + 4].T, coeff[i, :4], 0.0, out[:, i], overwrite_y=True)
+        out[self.support] += self.wheel_rows[self.wheel_index[step]].T  # wheel coefficient +1
         return out
+
+    def subtract(self, step: int, force: NDArray[np.float64], u: NDArray[np.float64],
+                 Z: NDArray[np.float64]) -> None:
+        """u -= sum_i K_eff^-1 c_i^T P_i in place; force (R, m), u (n, R) C order.
+
+        One run: each contact's four rail rows accumulate straight into u (no n x m
+        influence block); several runs: the influence block Z (n, m) and one product.
+        """
+        if force.shape[0] == 1:
+            flat, p = u.reshape(-1), force[0]
+            coeff = self.path.coeff[step]
+            for i, r0 in enumerate(self.row0[step]):
+                _gemv(-p[i], self.buf[r0:r0 + 4].T, coeff[i, :4], 1.0, flat, overwrite_y=True)
+            flat[self.support] -= p @ self.wheel_rows[self.wheel_index[step]]
+            return
+        # u (n, R) C order is u.T (R, n) column-major: u.T -= P Z^T in place
+        _gemm(-1.0, force, self.influence(step, Z), 1.0, u.T, trans_b=True, overwrite_c=True)
 
 
 def _residual(dz: NDArray, F: NDArray, G: float, d0: NDArray) -> NDArray:
@@ -311,6 +349,34 @@ def _solve_small(J: NDArray, b: NDArray) -> tuple[NDArray, bool]:
         return b, True
 
 
+def _solve_contacts_one(d0: NDArray, F: NDArray, G: float, dz0: NDArray, t: float,
+                        step: int) -> tuple[NDArray, NDArray]:
+    """:func:`_solve_contacts` for a single run (R = 1), the same arithmetic with fewer calls."""
+    dz = dz0
+    g = _residual(dz, F, G, d0)
+    norm = np.abs(g).max()
+    m = d0.shape[1]
+    for it in range(NEWTON_MAX_ITER + 1):
+        if norm <= NEWTON_TOL_M:
+            return dz, np.array([it])
+        J = F * hertz_stiffness(dz[0], G)
+        J.flat[::m + 1] += 1.0
+        _, _, delta, info = _gesv(J, -g[0])
+        if info != 0:
+            raise ConvergenceError(f"singular contact Jacobian at t = {t:.6f} s (step {step})")
+        lam = 1.0
+        while True:
+            trial = dz + lam * delta
+            g_trial = _residual(trial, F, G, d0)
+            norm_trial = np.abs(g_trial).max()
+            if norm_trial < norm or lam < 1e-6:
+                break
+            lam *= 0.5
+        dz, g, norm = trial, g_trial, norm_trial
+    raise ConvergenceError(f"wheel-rail contact Newton did not converge at t = {t:.6f} s "
+                           f"(step {step})")
+
+
 def _solve_contacts(d0: NDArray, F: NDArray, G: float, dz0: NDArray, t: float,
                     step: int) -> tuple[NDArray, NDArray]:
     """Newton with backtracking on g(dz) = dz + F P(dz) - d0 = 0, each run on its own.
@@ -321,6 +387,8 @@ def _solve_contacts(d0: NDArray, F: NDArray, G: float, dz0: NDArray, t: float,
     Jacobian I + F dP/dz has real eigenvalues >= 1, so the error in dz is of
     the order of |g|) and is then left alone while the others go on.
     """
+    if d0.shape[0] == 1:
+        return _solve_contacts_one(d0, F, G, dz0, t, step)
     dz = dz0.copy()
     g = _residual(dz, F, G, d0)
     iterations = np.zeros(d0.shape[0], dtype=np.int64)
@@ -360,56 +428,85 @@ def check_state(values: NDArray[np.float64], t: float, step: int) -> None:
                           f"(step {step})", time_s=t, step=step)
 
 
-class Recorder:
-    """Preallocated output arrays filled step by step (shared by both integrators).
+class BatchRecorder:
+    """Preallocated output arrays of R runs sharing one :class:`Recording`, filled per step.
 
-    Per step it keeps only the contact compressions and the wheel displacements;
-    contact forces and the rail displacement under each wheel
-    (``z_wheel - dz - r``) follow after the run, vectorised.
+    Per step it keeps only the contact compressions and the wheel displacements
+    of every run (one gather over the runs); contact forces and the rail
+    displacement under each wheel (``z_wheel - dz - r``) follow after the run,
+    vectorised. ``columns`` picks this recorder's runs out of a larger batch.
     """
 
     def __init__(self, n_steps: int, dt: float, path: ContactPath | None, rec: Recording,
-                 progress: Callable[[float], None] | None) -> None:
-        n_t = n_steps + 1
+                 progress: Callable[[float], None] | None, n_runs: int = 1,
+                 columns: NDArray[np.int64] | None = None) -> None:
+        n_t, R = n_steps + 1, n_runs
         m = path.n_contacts if path is not None else 0
         self.rec, self.dt, self.n_steps, self.progress, self.path = rec, dt, n_steps, progress, path
-        self.dz = np.zeros((n_t, m))
-        self.wheel_u = np.zeros((n_t, m))
-        self.pu = np.zeros((n_t, rec.probe_dofs.size))
-        self.pa = np.zeros((n_t, rec.probe_dofs.size))
+        self.columns = columns
+        self.dz = np.zeros((n_t, R, m))
+        self.wheel_u = np.zeros((n_t, R, m))
+        self.pu = np.zeros((n_t, R, rec.probe_dofs.size))
+        self.pa = np.zeros((n_t, R, rec.probe_dofs.size))
         self.every_field = max(rec.field_every, 1)
         self.field_steps = np.arange(0, n_t, self.every_field)
         n_field = self.field_steps.size if rec.field_dofs.size else 0
-        self.fu = np.zeros((n_field, rec.field_dofs.size))
-        self.peak = np.zeros(rec.peak_dofs.size)
+        self.fu = np.zeros((n_field, R, rec.field_dofs.size))
+        self.peak = np.zeros((R, rec.peak_dofs.size))
         self.every = max(1, -(-n_steps // 95))
         self.started = time.perf_counter()
 
-    def store(self, step: int, u: NDArray, a: NDArray, dz: NDArray | None) -> None:
+    def _pick(self, values: NDArray) -> NDArray:
+        """(R, k) of this recorder's runs from (k, R_batch) gathered rows."""
+        return (values if self.columns is None else values[:, self.columns]).T
+
+    def store(self, step: int, u: NDArray, a_probe: NDArray, dz: NDArray | None) -> None:
+        """u (n, R_batch); a_probe (n_probe, R_batch) accelerations at the probes; dz (R, m)."""
         if self.path is not None:
-            self.dz[step] = dz
-            self.wheel_u[step] = u[self.path.dofs[step, :, 4]]
-        self.pu[step] = u[self.rec.probe_dofs]
-        self.pa[step] = a[self.rec.probe_dofs]
+            self.dz[step] = dz if self.columns is None else dz[self.columns]
+            self.wheel_u[step] = self._pick(u[self.path.dofs[step, :, 4]])
+        rec = self.rec
+        if rec.probe_dofs.size:
+            self.pu[step] = self._pick(u[rec.probe_dofs])
+            self.pa[step] = self._pick(a_probe)
         if self.peak.size:
-            np.maximum(self.peak, np.abs(u[self.rec.peak_dofs]), out=self.peak)
+            np.maximum(self.peak, np.abs(self._pick(u[rec.peak_dofs])), out=self.peak)
         if self.fu.shape[0] and step % self.every_field == 0:
-            self.fu[step // self.every_field] = u[self.rec.field_dofs]
+            self.fu[step // self.every_field] = self._pick(u[rec.field_dofs])
         report = step % self.every == 0 or step == self.n_steps
         if self.progress is not None and step > 0 and report:
             self.progress(step / self.n_steps)
 
-    def history(self, u: NDArray, v: NDArray, counters: dict[str, float | str]) -> History:
+    def history(self, j: int, u: NDArray, v: NDArray, counters: dict[str, float | str]) -> History:
+        """The :class:`History` of this recorder's ``j``-th run."""
         counters["wall_s"] = time.perf_counter() - self.started
         t = self.dt * np.arange(self.n_steps + 1)
+        dz, wheel_u = self.dz[:, j], self.wheel_u[:, j]
         if self.path is not None:
-            force = hertz_force(self.dz, self.path.hertz_G)
-            rail = self.wheel_u - self.dz - self.path.irregularity_m
+            force = hertz_force(dz, self.path.hertz_G)
+            rail = wheel_u - dz - self.path.irregularity_m
         else:
-            force, rail = self.dz, self.wheel_u
-        return History(t, force, self.dz, rail, self.pu, self.pa,
-                       t[self.field_steps] if self.fu.shape[0] else np.zeros(0), self.fu,
-                       self.peak, u, v, counters)
+            force, rail = dz, wheel_u
+        fu = self.fu[:, j]
+        return History(t, force, dz, rail, self.pu[:, j], self.pa[:, j],
+                       t[self.field_steps] if fu.shape[0] else np.zeros(0), fu,
+                       self.peak[j], u, v, counters)
+
+
+class Recorder(BatchRecorder):
+    """The recorder of one run, fed full state vectors (the reference integrator)."""
+
+    def __init__(self, n_steps: int, dt: float, path: ContactPath | None, rec: Recording,
+                 progress: Callable[[float], None] | None) -> None:
+        super().__init__(n_steps, dt, path, rec, progress)
+
+    def store(self, step: int, u: NDArray, a: NDArray, dz: NDArray | None) -> None:  # type: ignore[override]
+        super().store(step, u[:, None], a[self.rec.probe_dofs][:, None],
+                      None if dz is None else dz[None, :])
+
+    def history(self, u: NDArray, v: NDArray,  # type: ignore[override]
+                counters: dict[str, float | str]) -> History:
+        return super().history(0, u, v, counters)
 
 
 def initial_acceleration(system: LinearSystem, u0: NDArray, v0: NDArray,
@@ -531,6 +628,86 @@ def _check_batch(runs: list[RunInput]) -> None:
                                     "scheme and contact geometry (group them first)")
 
 
+class NewmarkCombos:
+    """Newmark state of R runs as ``u`` and the two combinations the next load needs.
+
+    With ``w1 = a0 u + a2 v + a3 a`` and ``w2 = a1 u + a4 v + a5 a`` the effective
+    load is ``f + M w1 + C w2`` (one sparse product of ``[M C f]`` with the stacked
+    ``[w1; w2; 1]``), and Newmark's own updates give, with the new displacement u',
+
+        a' = a0 u' - w1,   v' = a1 u' - w2,
+        w1' = (a0 + a2 a1 + a3 a0) u' - a2 w2 - a3 w1,
+        w2' = (a1 + a4 a1 + a5 a0) u' - a4 w2 - a5 w1,
+
+    so a step updates two arrays in place instead of rebuilding w from u, v and a
+    and then updating v and a (same equations, fewer passes over memory). Arrays are
+    (n, R) C-ordered: the sparse product runs over the runs of each row at once.
+    """
+
+    def __init__(self, run: RunInput, n_runs: int) -> None:
+        self.a = run.scheme.coefficients(run.dt_s)
+        a, n, sys = self.a, run.system.n_dof, run.system
+        self.n = n
+        self.MCf = sp.csr_array(sp.hstack([sys.M, sys.C, sp.csr_array(sys.f_N[:, None])],
+                                          format="csr"))
+        self.w = np.zeros((2 * n + 1, n_runs))  # [w1; w2; 1], C order
+        self.w[2 * n] = 1.0
+        self.w1, self.w2 = self.w[:n], self.w[n:2 * n]
+        self.c1 = a[0] + a[2] * a[1] + a[3] * a[0]
+        self.c2 = a[1] + a[4] * a[1] + a[5] * a[0]
+        self.tmp = np.zeros((n, n_runs))
+
+    def load(self, u: NDArray, v: NDArray, acc: NDArray) -> None:
+        """Start from displacement, velocity and acceleration (n, R)."""
+        a = self.a
+        self.w1[...] = a[0] * u + a[2] * v + a[3] * acc
+        self.w2[...] = a[1] * u + a[4] * v + a[5] * acc
+
+    def rhs(self) -> NDArray:
+        """Effective load ``f + M w1 + C w2``, (n, R) C order (a new array)."""
+        return self.MCf @ self.w
+
+    def acceleration(self, u_new: NDArray, dofs: NDArray) -> NDArray:
+        """a' at ``dofs`` for the new displacement, (k, R)."""
+        return self.a[0] * u_new[dofs] - self.w1[dofs]
+
+    def velocity(self, u_new: NDArray) -> NDArray:
+        """v' everywhere for the new displacement, (n, R)."""
+        return self.a[1] * u_new - self.w2
+
+    def advance(self, u_new: NDArray) -> None:
+        """w1, w2 of the new time level, in place."""
+        a, tmp, w1, w2 = self.a, self.tmp, self.w1, self.w2
+        np.multiply(w2, a[2], out=tmp)  # a2 w2 (old w2, needed by w1')
+        w2 *= -a[4]
+        if a[5] != 0.0:  # a5 = 0 for average acceleration
+            w2 -= a[5] * w1
+        w2 += self.c2 * u_new
+        w1 *= -a[3]
+        w1 -= tmp
+        np.multiply(u_new, self.c1, out=tmp)
+        w1 += tmp
+
+
+def _recorders(runs: list[RunInput], progress: Callable[[float], None] | None
+               ) -> list[BatchRecorder]:
+    """One recorder per set of runs with the same :class:`Recording` (usually one)."""
+    def key(r: Recording) -> tuple:
+        return (r.probe_dofs.tobytes(), r.field_dofs.tobytes(), r.field_every,
+                r.peak_dofs.tobytes())
+    sets: dict[tuple, list[int]] = {}
+    for j, run in enumerate(runs):
+        sets.setdefault(key(run.recording), []).append(j)
+    first = runs[0]
+    out = []
+    for k, cols in enumerate(sets.values()):
+        columns = None if len(sets) == 1 else np.array(cols)
+        out.append(BatchRecorder(first.n_steps, first.dt_s, first.contacts,
+                                 runs[cols[0]].recording, progress if k == 0 else None,
+                                 len(cols), columns))
+    return out
+
+
 def integrate_batch(runs: list[RunInput], progress: Callable[[float], None] | None = None,
                     factor: Factor | None = None, method: str = "auto") -> list[History]:
     """Fixed-factor Newmark of R runs stepped together with one factor of K_eff.
@@ -546,42 +723,51 @@ def integrate_batch(runs: list[RunInput], progress: Callable[[float], None] | No
 
     Returns
     -------
-    One :class:`History` per run, in order. Per step: one solve with an (n, R) block, each
-    run's own contact Newton vectorised over wheels and runs with the shared flexibility
-    F (m, m), and the rank-m update ``U -= Z P^T`` with Z (n, m) the influence columns.
+    One :class:`History` per run, in order. Per step: one sparse product for the block of
+    effective loads (:class:`NewmarkCombos`), one solve with the (n, R) block, each run's own
+    contact Newton vectorised over wheels and runs with the shared flexibility F (m, m), and
+    the rank-m update ``U -= Z P^T`` with Z (n, m) the influence columns.
     """
     if not runs:
         return []
     _check_batch(runs)
     first, R = runs[0], len(runs)
-    stepper = StepBase(first, R)
-    n, path = first.system.n_dof, first.contacts
+    n, path, steps = first.system.n_dof, first.contacts, first.n_steps
     if factor is None:
         factor = Factor(first.system.effective_stiffness(first.scheme, first.dt_s), method)
-    recs = [Recorder(r.n_steps, r.dt_s, r.contacts, r.recording, progress if j == 0 else None)
-            for j, r in enumerate(runs)]
+    combos = NewmarkCombos(first, R)
+    recs = _recorders(runs, progress)
+    probes = np.unique(np.concatenate([r.recording.probe_dofs for r in runs]))
     starts = [r.start() for r in runs]
-    u, v, acc = (np.asfortranarray(np.stack([s[k] for s in starts], axis=1)) for k in range(3))
-    for j, (rec, s) in enumerate(zip(recs, starts, strict=True)):
-        rec.store(0, u[:, j], acc[:, j], s[3])
+    u, v, acc = (np.stack([s[k] for s in starts], axis=1) for k in range(3))
+    combos.load(u, v, acc)
+    dz = np.stack([s[3] for s in starts]) if path is not None else None
+    rows = [np.searchsorted(probes, rec.rec.probe_dofs) for rec in recs]
+    for rec in recs:
+        rec.store(0, u, acc[rec.rec.probe_dofs], dz)
     coupler, newton, clock, solve_s = None, np.zeros(R, dtype=np.int64), time.perf_counter, 0.0
     if path is not None:
         if first.rail_dofs is None:
             raise InvalidModelError("rail_dofs are needed to couple contacts")
         coupler = _ContactCoupler(factor, n, first.rail_dofs, path)
         irregularity = np.stack([r.contacts.irregularity_m for r in runs])  # (R, n_t, m)
-        dz = np.stack([s[3] for s in starts])
         dz_1 = dz_2 = dz  # compressions one and two steps back
         Z = np.zeros((n, path.n_contacts), order="F")
     forces = [r.forces for r in runs]
-    for step in range(1, first.n_steps + 1):
+    moving = any(f is not None for f in forces)
+    v_final = v
+    for step in range(1, steps + 1):
         t = step * first.dt_s
-        rhs = stepper.rhs(u, v, acc, step, forces)
+        rhs = combos.rhs()
+        if moving:
+            for j, f in enumerate(forces):
+                if f is not None:
+                    f.add_to(step, rhs[:, j])
         t0 = clock()
-        u_new = factor.solve(rhs)
+        u = np.ascontiguousarray(factor.solve(rhs)).reshape(n, R)
         solve_s += clock() - t0
         if coupler is not None:
-            d0 = np.einsum("ik,ikr->ri", path.coeff[step], u_new[path.dofs[step]])
+            d0 = np.einsum("ik,ikr->ri", path.coeff[step], u[path.dofs[step]])
             d0 -= irregularity[:, step]
             check_state(d0, t, step)
             guess = 3.0 * (dz - dz_1) + dz_2  # quadratic predictor in time
@@ -589,21 +775,26 @@ def integrate_batch(runs: list[RunInput], progress: Callable[[float], None] | No
             dz, its = _solve_contacts(d0, coupler.flexibility(step), path.hertz_G, guess, t, step)
             newton += its
             force = hertz_force(dz, path.hertz_G)  # (R, m)
-            u_new = _gemm(-1.0, coupler.influence(step, Z), force, 1.0, u_new, trans_b=True,
-                          overwrite_c=True)  # in place: u_new is column-major
+            coupler.subtract(step, force, u, Z)
         if step % 100 == 0:
-            check_state(u_new, t, step)
-        stepper.advance(u_new, u, v, acc)
-        u = u_new
-        for j, rec in enumerate(recs):
-            rec.store(step, u[:, j], acc[:, j], dz[j] if coupler is not None else None)
-    check_state(u, first.n_steps * first.dt_s, first.n_steps)
-    counters = {"steps": first.n_steps, "solves": first.n_steps, "factorizations": 1,
+            check_state(u, t, step)
+        a_probe = combos.acceleration(u, probes)
+        if step == steps:
+            v_final = combos.velocity(u)
+        combos.advance(u)
+        for rec, r in zip(recs, rows, strict=True):
+            rec.store(step, u, a_probe[r], dz)
+    check_state(u, steps * first.dt_s, steps)
+    counters = {"steps": steps, "solves": steps, "factorizations": 1,
                 "column_solves": coupler.column_solves if coupler else 0, "dofs": n,
                 "factorization": factor.method, "solve_s": solve_s, "batch": R}
-    return [rec.history(u[:, j].copy(), v[:, j].copy(),
-                        {**counters, "newton_iterations": int(newton[j])})
-            for j, rec in enumerate(recs)]
+    out: list[History | None] = [None] * R
+    for rec in recs:
+        cols = range(R) if rec.columns is None else rec.columns
+        for k, j in enumerate(cols):
+            out[j] = rec.history(k, u[:, j].copy(), v_final[:, j].copy(),
+                                 {**counters, "newton_iterations": int(newton[j])})
+    return [h for h in out if h is not None]
 
 
 def integrate_fast(run: RunInput, progress: Callable[[float], None] | None = None,
