@@ -2,14 +2,40 @@
 
 The threshold δ* of one case (settlement kind and pier, speed, transition
 length, irregularity draw) is the largest settlement amplitude such that every
-selected limit holds for **all** δ ≤ δ*. :func:`search_threshold` finds it
-with a coarse scan from ``coarse_step_mm`` up to ``max_amplitude_mm`` (every
-coarse point is run, so a response that becomes safe again is seen and
-flagged), brackets the first failing coarse point with the last safe one below
-it (0 mm when the first point already fails) and bisects the bracket to
-``tolerance_mm``; when no safe amplitude is found, 0 mm itself is run to say whether
-the unsettled line already fails. The reported threshold is the bracket's safe end (at most
-``tolerance_mm`` below the true first crossing). Every evaluated point is kept.
+selected limit holds for **all** δ ≤ δ*. Each evaluation is a full coupled run,
+so the search is built to need few of them and to evaluate them in rounds that
+can be stepped together (:func:`solver.batch.simulate_batch`):
+
+1. **Coarse scan** from ``coarse_step_mm`` upward, in chunks of
+   :data:`COARSE_CHUNK` points evaluated together, stopping after the chunk that
+   holds the first failing point. Every point of that chunk is run, so a response
+   that is safe again right after failing is seen and flagged. When nothing fails
+   up to ``max_amplitude_mm`` the threshold lies above the bound (reported as
+   ``None``, with a warning).
+2. **Refinement** of the bracket [lo safe, hi unsafe] in rounds of two points
+   evaluated together. Linear interpolation of the run's margin
+   (:attr:`Evaluation.margin`, the smallest relative margin over the enforced
+   limits) between the bracket's ends gives the crossing δc; the pair is
+   δc ± tolerance/2, clipped at least tolerance/4 inside the bracket, so an
+   interpolation good to tolerance/2 ends the search in one round. Where an end's
+   margin is unknown (lo = 0 mm, which is not run; a failed run) the two
+   trisection points are used instead, and a round that does not at least halve
+   the bracket makes the next round a trisection, so the number of rounds is
+   bounded like bisection's (two rounds shrink the bracket at least threefold).
+   The new bracket is the smallest unsafe point evaluated and the largest safe
+   point below it; the search stops when hi - lo ≤ ``tolerance_mm``.
+3. When no safe amplitude was found (lo = 0 mm) 0 mm itself is run to say whether
+   the unsettled line already fails.
+
+The reported threshold is the bracket's safe end (at most ``tolerance_mm`` below
+the true first crossing). Every evaluated point is kept, and a point safe again
+above the first failure is reported as a non-monotonic response. A run that
+diverges or does not converge counts as unsafe, with a warning.
+
+:class:`ThresholdSearch` is the search as a resumable state machine (it says
+which amplitudes it wants next and takes their evaluations); :func:`run_searches`
+steps several searches in lockstep, each round evaluating every unfinished
+search's pending amplitudes in one call; :func:`search_threshold` runs one.
 
 A search request (:class:`solver.scenario.ThresholdSearchSpec`) spans
 settlement kinds × speeds × transition lengths × ``n_realizations`` random
@@ -42,9 +68,14 @@ from solver.scenario import (
     to_dict,
 )
 
-COARSE_STEP_MM = 10.0  # assumption: 8 coarse runs to 80 mm, then ~5 bisections to 0.5 mm
+COARSE_STEP_MM = 10.0  # assumption: coarse points every 10 mm, 8 of them to the 80 mm bound
+# Assumption: 4 coarse points a round. Runs stepped together cost 2-2.5x less each than
+# alone (bench/RESULTS.md), so a round of 4 costs about two single runs, and a first failure
+# below 40 mm (the seed's thresholds: tens of mm) then takes one round of 4 instead of 8 runs.
+COARSE_CHUNK = 4
 LOW_PERCENTILE = 5.0  # SPEC 2.8 "a low percentile": the 5th, reported as threshold_p05_mm
 Progress = Callable[[float], None]
+RunFailure = DivergenceError | ConvergenceError  # a run that counts as unsafe, with a warning
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,11 +84,14 @@ class Evaluation:
 
     indices : index name -> value (the summary's index fields, SPEC section 3.2).
     governing : the index with the smallest relative margin (the failing one if unsafe).
+    margin : that smallest relative margin, (limit - value) / limit over the enforced
+        limits (negative when unsafe); None when unknown (a failed run, no limit enforced).
     """
 
     safe: bool
     indices: dict[str, float | None] = field(default_factory=dict)
     governing: str | None = None
+    margin: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -67,7 +101,8 @@ class ThresholdOutcome:
     threshold_mm : largest amplitude with every δ ≤ it safe (None: none fails below the bound).
     governing : the index that fails first (at the bracket's unsafe end), or the closest to
         its limit at the bound when nothing fails.
-    evaluated : [{"amplitude_mm", "indices", "safe", "governing", "order"}] by amplitude.
+    evaluated : [{"amplitude_mm", "indices", "safe", "governing", "margin", "order"}] by
+        amplitude ("order": 1, 2, .. in evaluation order).
     bracket_mm : (safe, unsafe) ends of the final bracket, or None.
     """
 
@@ -97,6 +132,11 @@ def bisection_steps(width_mm: float, tolerance_mm: float) -> int:
     return max(0, math.ceil(math.log2(width_mm / tolerance_mm) - 1e-12))
 
 
+def trisection_rounds(width_mm: float, tolerance_mm: float) -> int:
+    """Rounds of two trisection points that shrink ``width_mm`` to at most ``tolerance_mm``."""
+    return max(0, math.ceil(math.log(width_mm / tolerance_mm) / math.log(3.0) - 1e-12))
+
+
 def _check_search(tolerance_mm: float, max_amplitude_mm: float, coarse_step_mm: float) -> None:
     for name, value in (("tolerance_mm", tolerance_mm), ("max_amplitude_mm", max_amplitude_mm),
                         ("coarse_step_mm", coarse_step_mm)):
@@ -104,42 +144,225 @@ def _check_search(tolerance_mm: float, max_amplitude_mm: float, coarse_step_mm: 
             raise InvalidModelError(f"{name} must be a positive number", field=name)
 
 
-class _Recorder:
-    """Runs ``evaluate`` and keeps every point, in evaluation order."""
+_SLACK = 1e-9  # relative: a bracket of tolerance_mm after rounding counts as within it
 
-    def __init__(self, evaluate: Callable[[float], Evaluation], planned: int,
-                 progress: Progress | None) -> None:
-        self.evaluate, self.planned, self.progress = evaluate, planned, progress
+
+class ThresholdSearch:
+    """One threshold search as a resumable state machine (strategy: module docstring).
+
+    :meth:`pending` gives the amplitudes (mm) it wants evaluated next (empty when done);
+    :meth:`give` takes their evaluations, in that order (a ``DivergenceError`` or
+    ``ConvergenceError`` in place of an evaluation counts as unsafe, with a warning);
+    :meth:`outcome` gives the :class:`ThresholdOutcome` once done.
+    """
+
+    def __init__(self, *, tolerance_mm: float = 0.5, max_amplitude_mm: float = 80.0,
+                 coarse_step_mm: float = COARSE_STEP_MM) -> None:
+        _check_search(tolerance_mm, max_amplitude_mm, coarse_step_mm)
+        self.tolerance_mm, self.max_amplitude_mm = tolerance_mm, max_amplitude_mm
+        self.coarse_step_mm = coarse_step_mm
         self.points: list[dict[str, Any]] = []
         self.warnings: list[str] = []
+        self.rounds = 0
+        self._coarse = coarse_amplitudes(coarse_step_mm, max_amplitude_mm)
+        self._phase = "coarse"  # then "refine", "zero" (0 mm run), "done"
+        self._chunk = 0
+        self._pending = self._coarse[:COARSE_CHUNK]
+        self._bracket: tuple[float, float] | None = None
+        self._trisect = False
+        self._governing: str | None = None
+        self._reported = 0.0
 
-    def __call__(self, amplitude_mm: float) -> Evaluation:
-        try:
-            ev = self.evaluate(amplitude_mm)
-        except (DivergenceError, ConvergenceError) as err:
-            self.warnings.append(f"run at {amplitude_mm:g} mm failed ({err.code}: {err.message}); "
-                                 "counted as unsafe")
-            ev = Evaluation(safe=False, governing=f"error:{err.code}")
-        return self.record(amplitude_mm, ev)
+    @property
+    def done(self) -> bool:
+        return self._phase == "done"
 
-    def many(self, amplitudes: list[float],
-             evaluate_many: Callable[[list[float]], list[Evaluation]] | None) -> list[Evaluation]:
-        """Evaluate several amplitudes together (batched runs); one at a time if one fails."""
-        if evaluate_many is None:
-            return [self(a) for a in amplitudes]
-        try:
-            evaluations = evaluate_many(amplitudes)
-        except (DivergenceError, ConvergenceError):
-            return [self(a) for a in amplitudes]  # so each failure is attributed to its point
-        return [self.record(a, ev) for a, ev in zip(amplitudes, evaluations, strict=True)]
+    def pending(self) -> list[float]:
+        """Amplitudes (mm) to evaluate next, together; [] when the search is done."""
+        return list(self._pending)
 
-    def record(self, amplitude_mm: float, ev: Evaluation) -> Evaluation:
-        self.points.append({"amplitude_mm": float(amplitude_mm), "indices": dict(ev.indices),
-                            "safe": bool(ev.safe), "governing": ev.governing,
-                            "order": len(self.points) + 1})
-        if self.progress is not None:
-            self.progress(min(1.0, len(self.points) / self.planned))
-        return ev
+    def give(self, results: list[Evaluation | RunFailure]) -> None:
+        """The evaluations of :meth:`pending`'s amplitudes, in order; advances the search."""
+        if len(results) != len(self._pending):
+            raise ValueError(f"{len(self._pending)} evaluations expected, {len(results)} given")
+        for amplitude, result in zip(self._pending, results, strict=True):
+            self._record(amplitude, result)
+        self.rounds += 1
+        self._pending = []
+        if self._phase == "coarse":
+            self._after_coarse()
+        elif self._phase == "refine":
+            self._after_refine()
+        elif self._phase == "zero":
+            self._after_zero()
+
+    def fraction(self, in_flight: int = 0) -> float:
+        """Share of the expected evaluations done (``in_flight``: pending ones already run);
+        never decreasing, 1 when done."""
+        if self.done:
+            self._reported = 1.0
+            return 1.0
+        done = len(self.points) + in_flight
+        self._reported = max(self._reported, min(1.0, done / self._expected()))
+        return self._reported
+
+    def outcome(self) -> ThresholdOutcome:
+        if not self.done:
+            raise RuntimeError("the search is not done")
+        points = sorted(self.points, key=lambda p: p["amplitude_mm"])
+        warnings = list(self.warnings)
+        unsafe = [p["amplitude_mm"] for p in points if not p["safe"]]
+        back = [p["amplitude_mm"] for p in points
+                if p["safe"] and unsafe and p["amplitude_mm"] > unsafe[0]]
+        if back:
+            listed = ", ".join(f"{a:g}" for a in back)
+            warnings.insert(0, f"response not monotonic: safe again at {listed} mm after failing "
+                               f"at {unsafe[0]:g} mm; the threshold is below the first failure")
+        threshold = None if self._bracket is None else self._bracket[0]
+        return ThresholdOutcome(threshold, self._governing, points, warnings, self._bracket,
+                                len(points))
+
+    # -- internals
+
+    def _record(self, amplitude_mm: float, result: Evaluation | RunFailure) -> None:
+        if isinstance(result, DivergenceError | ConvergenceError):
+            self.warnings.append(f"run at {amplitude_mm:g} mm failed ({result.code}: "
+                                 f"{result.message}); counted as unsafe")
+            result = Evaluation(safe=False, governing=f"error:{result.code}")
+        self.points.append({"amplitude_mm": float(amplitude_mm), "indices": dict(result.indices),
+                            "safe": bool(result.safe), "governing": result.governing,
+                            "margin": result.margin, "order": len(self.points) + 1})
+
+    def _at(self, amplitude_mm: float) -> dict[str, Any] | None:
+        return next((p for p in self.points if p["amplitude_mm"] == amplitude_mm), None)
+
+    def _after_coarse(self) -> None:
+        if any(not p["safe"] for p in self.points):
+            self._phase = "refine"
+            self._next_bracket()
+            return
+        self._chunk += 1
+        self._pending = self._coarse[COARSE_CHUNK * self._chunk:COARSE_CHUNK * (self._chunk + 1)]
+        if not self._pending:
+            self.warnings.append(f"no limit exceeded up to max_amplitude_mm = "
+                                 f"{self.max_amplitude_mm:g} mm: the threshold lies above this "
+                                 "bound")
+            self._governing = self._at(self._coarse[-1])["governing"]  # type: ignore[index]
+            self._phase = "done"
+
+    def _after_refine(self) -> None:
+        assert self._bracket is not None
+        self._next_bracket(self._bracket[1] - self._bracket[0])
+
+    def _next_bracket(self, old_width: float | None = None) -> None:
+        """New bracket from every point so far; the next pair, or the end of the refinement.
+        A refinement round that did not halve ``old_width`` makes the next one trisect."""
+        hi = min(p["amplitude_mm"] for p in self.points if not p["safe"])
+        lo = max((p["amplitude_mm"] for p in self.points if p["safe"] and p["amplitude_mm"] < hi),
+                 default=0.0)
+        self._bracket = (lo, hi)
+        self._trisect = old_width is not None and hi - lo > 0.5 * old_width
+        self._governing = self._at(hi)["governing"]  # type: ignore[index]
+        if hi - lo > self.tolerance_mm * (1.0 + _SLACK):
+            self._pending = self._pair(lo, hi)
+        elif lo == 0.0:
+            self._phase, self._pending = "zero", [0.0]
+        else:
+            self._phase = "done"
+
+    def _pair(self, lo: float, hi: float) -> list[float]:
+        width, tol = hi - lo, self.tolerance_mm
+        low, high = self._at(lo), self._at(hi)
+        m_lo = None if low is None else low["margin"]
+        m_hi = None if high is None else high["margin"]
+        if self._trisect or m_lo is None or m_hi is None or not m_lo >= 0.0 > m_hi:
+            return [lo + width / 3.0, lo + 2.0 * width / 3.0]
+        crossing = lo + width * m_lo / (m_lo - m_hi)
+        return [max(crossing - 0.5 * tol, lo + 0.25 * tol),
+                min(crossing + 0.5 * tol, hi - 0.25 * tol)]
+
+    def _after_zero(self) -> None:
+        assert self._bracket is not None
+        zero = self._at(0.0)
+        assert zero is not None
+        if zero["safe"]:
+            self.warnings.append(f"limits exceeded already at {self._bracket[1]:g} mm: threshold "
+                                 "reported as 0 mm")
+        else:
+            self.warnings.append(f"limits exceeded without any settlement (0 mm, governed by "
+                                 f"{zero['governing']}): the unsettled line fails; threshold 0 mm")
+        self._phase = "done"
+
+    def _expected(self) -> int:
+        """Evaluations done, pending and still expected (a guess that assumes the pending
+        coarse chunk fails, and trisection from there on)."""
+        tol = self.tolerance_mm
+        if self._phase == "coarse":
+            rest = 2 * trisection_rounds(self.coarse_step_mm, tol)
+        elif self._phase == "refine":
+            assert self._bracket is not None
+            rest = 2 * trisection_rounds((self._bracket[1] - self._bracket[0]) / 3.0, tol)
+        else:
+            rest = 0
+        return max(1, len(self.points) + len(self._pending) + rest)
+
+
+Request = tuple[int, float]  # (search index, amplitude in mm)
+
+
+def run_searches(
+    searches: list[ThresholdSearch], evaluate: Callable[[int, float], Evaluation],
+    evaluate_many: Callable[[list[Request]], list[Evaluation]] | None = None,
+    progress: Progress | None = None,
+) -> list[ThresholdOutcome]:
+    """Step several searches in lockstep: each round evaluates every unfinished search's
+    pending amplitudes with one ``evaluate_many`` call.
+
+    Parameters
+    ----------
+    searches : the searches (each :class:`ThresholdSearch` in any state).
+    evaluate : (search index, amplitude mm) -> :class:`Evaluation`, one run.
+    evaluate_many : optional [(search index, amplitude mm)] -> evaluations in order (runs
+        stepped together). If it raises ``DivergenceError`` or ``ConvergenceError``, that
+        round is run again one at a time with ``evaluate``, so each failure is attributed
+        to its own point (and counts as unsafe there).
+    progress : called with the mean over searches of their share of expected evaluations.
+
+    Returns
+    -------
+    The searches' outcomes, in order.
+    """
+    def report(in_flight: Counter[int] | None = None) -> None:
+        if progress is not None:
+            counts = in_flight or Counter()
+            progress(sum(s.fraction(counts[i]) for i, s in enumerate(searches)) / len(searches))
+
+    while True:
+        requests = [(i, a) for i, s in enumerate(searches) for a in s.pending()]
+        if not requests:
+            break
+        results: list[Evaluation | RunFailure] | None = None
+        if evaluate_many is not None:
+            try:
+                results = list(evaluate_many(requests))
+            except (DivergenceError, ConvergenceError):
+                results = None
+        if results is None:
+            results, in_flight = [], Counter[int]()
+            for i, amplitude in requests:
+                try:
+                    results.append(evaluate(i, amplitude))
+                except (DivergenceError, ConvergenceError) as err:
+                    results.append(err)
+                in_flight[i] += 1
+                report(in_flight)
+        if len(results) != len(requests):
+            raise ValueError(f"{len(requests)} evaluations expected, {len(results)} given")
+        for i, s in enumerate(searches):
+            if s.pending():
+                s.give([r for (j, _), r in zip(requests, results, strict=True) if j == i])
+        report()
+    return [s.outcome() for s in searches]
 
 
 def search_threshold(
@@ -157,61 +380,22 @@ def search_threshold(
     tolerance_mm : final bracket width (SPEC 2.8 default 0.5 mm).
     max_amplitude_mm : upper bound of the search (SPEC 3.1 default 80 mm).
     coarse_step_mm : spacing of the coarse scan.
-    progress : called with the fraction of the planned evaluations done.
-    evaluate_many : optional amplitudes -> evaluations, used for the coarse scan (runs that
-        share a factor are stepped together, :func:`solver.batch.simulate_batch`).
+    progress : called with the fraction of the expected evaluations done.
+    evaluate_many : optional amplitudes -> evaluations, used for each round (runs that
+        share a factor are stepped together, :func:`solver.batch.simulate_batch`); if it
+        raises, the round is run one amplitude at a time.
 
     Returns
     -------
-    :class:`ThresholdOutcome`. Evaluations: every coarse point, plus
-    ``ceil(log2(bracket / tolerance))`` bisections when one fails, plus 0 mm when every
-    point fails.
+    :class:`ThresholdOutcome`. Evaluations: the coarse chunks up to the one holding the
+    first failure, two per refinement round, plus 0 mm when no safe amplitude was found
+    (strategy: module docstring).
     """
-    _check_search(tolerance_mm, max_amplitude_mm, coarse_step_mm)
-    coarse = coarse_amplitudes(coarse_step_mm, max_amplitude_mm)
-    run = _Recorder(evaluate, len(coarse) + bisection_steps(coarse_step_mm, tolerance_mm), progress)
-    verdicts = run.many(coarse, evaluate_many)
-    first_fail = next((i for i, ev in enumerate(verdicts) if not ev.safe), None)
-    if first_fail is None:
-        run.warnings.append(f"no limit exceeded up to max_amplitude_mm = {max_amplitude_mm:g} mm: "
-                            "the threshold lies above this bound")
-        return _outcome(None, verdicts[-1].governing, run, None)
-    lo = coarse[first_fail - 1] if first_fail > 0 else 0.0
-    hi, governing = coarse[first_fail], verdicts[first_fail].governing
-    while hi - lo > tolerance_mm:
-        mid = 0.5 * (lo + hi)
-        ev = run(mid)
-        if ev.safe:
-            lo = mid
-        else:
-            hi, governing = mid, ev.governing
-    if lo == 0.0:
-        _check_unsettled(run, hi)
-    return _outcome(lo, governing, run, (lo, hi))
-
-
-def _check_unsettled(run: _Recorder, hi: float) -> None:
-    """No safe amplitude was found: run 0 mm once to tell a failing line from a tiny threshold."""
-    ev = run(0.0)
-    if ev.safe:
-        run.warnings.append(f"limits exceeded already at {hi:g} mm: threshold reported as 0 mm")
-    else:
-        run.warnings.append(f"limits exceeded without any settlement (0 mm, governed by "
-                            f"{ev.governing}): the unsettled line fails; threshold 0 mm")
-
-
-def _outcome(threshold: float | None, governing: str | None, run: _Recorder,
-             bracket: tuple[float, float] | None) -> ThresholdOutcome:
-    points = sorted(run.points, key=lambda p: p["amplitude_mm"])
-    warnings = list(run.warnings)
-    unsafe = [p["amplitude_mm"] for p in points if not p["safe"]]
-    back = [p["amplitude_mm"] for p in points
-            if p["safe"] and unsafe and p["amplitude_mm"] > unsafe[0]]
-    if back:
-        listed = ", ".join(f"{a:g}" for a in back)
-        warnings.insert(0, f"response not monotonic: safe again at {listed} mm after failing at "
-                           f"{unsafe[0]:g} mm; the threshold is below the first failure")
-    return ThresholdOutcome(threshold, governing, points, warnings, bracket, len(points))
+    search = ThresholdSearch(tolerance_mm=tolerance_mm, max_amplitude_mm=max_amplitude_mm,
+                             coarse_step_mm=coarse_step_mm)
+    many = None if evaluate_many is None else (
+        lambda requests: evaluate_many([a for _, a in requests]))
+    return run_searches([search], lambda _, a: evaluate(a), many, progress)[0]
 
 
 # ----------------------------------------------------------------------------- grids and units
@@ -288,10 +472,14 @@ def _as_spec(spec: ThresholdSearchSpec | dict[str, Any]) -> ThresholdSearchSpec:
 
 
 def evaluation_from_summary(summary: dict[str, Any]) -> Evaluation:
-    """:class:`Evaluation` from a run's SPEC 3.2 summary (its ``safe``, indices, ``governing``)."""
+    """:class:`Evaluation` from a run's SPEC 3.2 summary (its ``safe``, indices,
+    ``governing``, and the smallest of ``margins[k] / limits[k]`` over the enforced limits)."""
     names = [*INDEX_OF_LIMIT.values(), "wheel_rail_force_min_kN"]
     indices = {k: summary[k] for k in names if k in summary}
-    return Evaluation(safe=bool(summary["safe"]), indices=indices, governing=summary["governing"])
+    limits, margins = summary.get("limits") or {}, summary.get("margins") or {}
+    relative = [margins[k] / limits[k] for k in margins if limits.get(k)]
+    return Evaluation(safe=bool(summary["safe"]), indices=indices, governing=summary["governing"],
+                      margin=min(relative) if relative else None)
 
 
 def run_unit(unit: dict[str, Any], progress: Progress | None = None, *,
@@ -301,7 +489,7 @@ def run_unit(unit: dict[str, Any], progress: Progress | None = None, *,
     Returns the unit's identity (``unit``, ``row``, ``realization``, ``key``, ``seed``)
     and its :class:`ThresholdOutcome` as a dict.
     """
-    # The coarse scan is stepped in batches sharing a factor (solver.batch.simulate_batch
+    # Each round is stepped in a batch sharing a factor (solver.batch.simulate_batch
     # groups runs by the interlayer state prepare_run builds, so verdicts are simulate's own;
     # tests/solver/test_batch.py compares them, bending 40 mm included).
     evaluate_many = None

@@ -16,37 +16,85 @@ from solver.scenario import (
 )
 from solver.threshold import (
     Evaluation,
+    ThresholdSearch,
     combine,
+    evaluation_from_summary,
     plan_units,
+    run_searches,
     run_unit,
     search_threshold,
 )
 
 
-def monotone(crossing_mm):
-    """Wheel-load reduction rising linearly, reaching the 0.6 limit at ``crossing_mm``."""
+def monotone(crossing_mm, power=1.0):
+    """Wheel-load reduction rising as (a / crossing)^power, reaching the 0.6 limit at
+    ``crossing_mm``; its relative margin (0.6 - rate) / 0.6 as the solver reports it."""
     def evaluate(a):
-        rate = 0.6 * a / crossing_mm
+        rate = 0.6 * (a / crossing_mm) ** power
         return Evaluation(safe=rate <= 0.6, indices={"wheel_load_reduction_rate_max": rate},
-                          governing="wheel_load_reduction_rate")
+                          governing="wheel_load_reduction_rate", margin=(0.6 - rate) / 0.6)
     return evaluate
 
 
+def in_order(out):
+    return [p["amplitude_mm"] for p in sorted(out.evaluated, key=lambda p: p["order"])]
+
+
 @pytest.mark.parametrize("crossing, tol, expected_runs", [
-    (28.3, 0.5, 8 + 5),    # 8 coarse points to 80 mm, bracket 10 mm -> ceil(log2 20) = 5
-    (47.77, 0.1, 8 + 7),   # ceil(log2 100) = 7
-    (61.0, 2.0, 8 + 3),    # ceil(log2 5) = 3
+    (28.3, 0.5, 4 + 2),    # first chunk 10-40 fails at 30; the interpolated pair ends it
+    (47.77, 0.1, 8 + 2),   # both chunks (fails at 50), then one pair
+    (61.0, 2.0, 8 + 2),    # pair 60..62 clipped to 60.5 (tolerance/4 inside the bracket)
 ])
-def test_monotone_response_finds_the_crossing_to_the_tolerance(crossing, tol, expected_runs):
+def test_linear_response_crosses_to_the_tolerance_in_one_refinement_round(
+        crossing, tol, expected_runs):
     out = search_threshold(monotone(crossing), tolerance_mm=tol)
     assert crossing - tol <= out.threshold_mm <= crossing
     lo, hi = out.bracket_mm
-    assert lo <= crossing < hi and hi - lo <= tol
+    assert lo <= crossing < hi and hi - lo <= tol * (1 + 1e-9)
     assert out.n_evaluations == expected_runs == len(out.evaluated)
     assert out.governing == "wheel_load_reduction_rate" and out.warnings == []
     amplitudes = [p["amplitude_mm"] for p in out.evaluated]
     assert amplitudes == sorted(amplitudes)
     assert all(p["safe"] == (p["amplitude_mm"] <= crossing) for p in out.evaluated)
+    assert sorted(p["order"] for p in out.evaluated) == list(range(1, expected_runs + 1))
+
+
+def test_the_interpolated_pair_straddles_the_crossing():
+    out = search_threshold(monotone(28.3))
+    assert in_order(out) == pytest.approx([10.0, 20.0, 30.0, 40.0, 28.05, 28.55])
+    assert out.bracket_mm == pytest.approx((28.05, 28.55))
+    assert out.evaluated[1]["amplitude_mm"] == 20.0
+    assert out.evaluated[1]["margin"] == pytest.approx(1 - 20 / 28.3)
+
+
+@pytest.mark.parametrize("power, crossing, max_refine_rounds", [
+    (2.0, 28.3, 2),     # margin 1 - (a/c)^2: regula falsi falls short, the pair then brackets
+    (3.0, 77.7, 2),
+    (0.5, 28.3, 2),     # saturating: sqrt
+    (2.0, 7.3, 2),      # first coarse point fails: lo = 0 has no margin, trisection first
+])
+def test_curved_responses_cross_within_the_tolerance_in_few_rounds(power, crossing,
+                                                                   max_refine_rounds):
+    out = search_threshold(monotone(crossing, power))
+    lo, hi = out.bracket_mm
+    assert lo <= crossing < hi and hi - lo <= 0.5 * (1 + 1e-9)
+    assert crossing - 0.5 <= out.threshold_mm <= crossing
+    coarse = 4 if crossing < 40 else 8
+    assert coarse + 2 <= out.n_evaluations <= coarse + 2 * max_refine_rounds
+    assert out.warnings == []
+
+
+def test_refinement_rounds_are_bounded_like_bisection_for_any_margin():
+    """A margin that misleads the interpolation (linear in a but crossing elsewhere)
+    still ends: a round that does not halve the bracket makes the next one trisect."""
+    def misleading(a):  # margin says ~80 mm, truth is 21.7 mm
+        return Evaluation(safe=a <= 21.7, governing="carbody_acc", margin=1.0 - a / 80.0 if
+                          a <= 21.7 else -1e-3)
+    out = search_threshold(misleading, tolerance_mm=0.1)
+    lo, hi = out.bracket_mm
+    assert lo <= 21.7 < hi and hi - lo <= 0.1 * (1 + 1e-9)
+    refine = out.n_evaluations - 4
+    assert refine % 2 == 0 and refine // 2 <= 2 * math.ceil(math.log(10 / 0.1, 3))
 
 
 def test_a_bound_that_is_not_a_multiple_of_the_step_is_evaluated():
@@ -56,16 +104,19 @@ def test_a_bound_that_is_not_a_multiple_of_the_step_is_evaluated():
 
 def test_non_monotone_response_warns_and_keeps_the_first_crossing():
     def evaluate(a):  # unsafe only in a band [25, 35): the coarse 40 mm point is safe again
-        return Evaluation(safe=not 25.0 <= a < 35.0, governing="carbody_acc_ms2")
+        return Evaluation(safe=not 25.0 <= a < 35.0, governing="carbody_acc_max_ms2")
     out = search_threshold(evaluate)
     assert 24.5 <= out.threshold_mm < 25.0
     assert any("not monotonic" in w and "40" in w for w in out.warnings)
+    # no margins: trisection of [20, 30] -> [23.3, 26.7] -> [24.4, 25.6] -> [24.8, 25.2]
+    assert out.n_evaluations == 4 + 3 * 2
 
 
-def test_no_crossing_reports_the_bound():
+def test_no_crossing_reports_the_bound_with_every_coarse_point():
     out = search_threshold(monotone(500.0), max_amplitude_mm=80.0)
     assert out.threshold_mm is None and out.bracket_mm is None
-    assert out.n_evaluations == 8
+    assert [p["amplitude_mm"] for p in out.evaluated] == [10.0 * k for k in range(1, 9)]
+    assert out.governing == "wheel_load_reduction_rate"
     assert any("80 mm" in w for w in out.warnings)
 
 
@@ -73,16 +124,17 @@ def test_failing_already_at_small_amplitude_gives_zero_with_a_warning():
     out = search_threshold(monotone(0.2))  # safe only below 0.2 mm
     assert out.threshold_mm == 0.0
     assert out.bracket_mm[1] <= 0.5
-    assert out.n_evaluations == 8 + 5 + 1  # and 0 mm itself, which is safe
+    # lo = 0 mm has no margin: trisections 10 -> 3.33 -> 1.11 -> 0.37, then 0 mm itself
+    assert out.n_evaluations == 4 + 3 * 2 + 1
     assert out.evaluated[0]["amplitude_mm"] == 0.0 and out.evaluated[0]["safe"]
-    assert any("exceeded already at 0.3125 mm" in w for w in out.warnings)
+    assert any("exceeded already at 0.37037 mm" in w for w in out.warnings)
 
 
 def test_a_line_failing_without_settlement_is_named():
     def evaluate(a):
-        return Evaluation(safe=False, governing="wheel_load_reduction_rate")
+        return Evaluation(safe=False, governing="wheel_load_reduction_rate", margin=-0.1)
     out = search_threshold(evaluate)
-    assert out.threshold_mm == 0.0 and out.n_evaluations == 8 + 5 + 1
+    assert out.threshold_mm == 0.0 and out.n_evaluations == 4 + 3 * 2 + 1
     assert any("without any settlement" in w for w in out.warnings)
 
 
@@ -90,19 +142,73 @@ def test_diverged_run_counts_as_unsafe_with_a_warning():
     def evaluate(a):
         if a > 33.0:
             raise DivergenceError("runaway", time_s=1.0, step=10)
-        return Evaluation(safe=True, governing="wheel_load_reduction_rate")
+        return monotone(50.0)(a)
     out = search_threshold(evaluate)
     assert 32.5 <= out.threshold_mm <= 33.0
     assert out.governing == "error:diverged"
     assert any("diverged" in w for w in out.warnings)
+    failed = [p for p in out.evaluated if p["governing"] == "error:diverged"]
+    assert failed and all(not p["safe"] and p["margin"] is None for p in failed)
+
+
+def test_a_failing_batch_is_run_one_at_a_time_so_each_failure_is_attributed():
+    calls = []
+
+    def many(amplitudes):
+        calls.append(list(amplitudes))
+        if any(a > 33.0 for a in amplitudes):
+            raise DivergenceError("runaway", time_s=1.0, step=10)
+        return [monotone(50.0)(a) for a in amplitudes]
+
+    def one(a):
+        if a > 33.0:
+            raise DivergenceError("runaway", time_s=1.0, step=10)
+        return monotone(50.0)(a)
+
+    batched = search_threshold(one, evaluate_many=many)
+    alone = search_threshold(one)
+    assert batched == alone
+    assert calls[0] == [10.0, 20.0, 30.0, 40.0]
+    assert [w for w in batched.warnings if "40 mm failed" in w]
 
 
 def test_progress_reaches_one_and_bad_settings_are_refused():
     seen = []
     search_threshold(monotone(28.3), progress=seen.append)
-    assert seen == sorted(seen) and seen[-1] == pytest.approx(1.0)
+    assert seen == sorted(seen) and seen[-1] == pytest.approx(1.0) and seen[0] < 1.0
     with pytest.raises(InvalidModelError):
         search_threshold(monotone(28.3), tolerance_mm=0.0)
+
+
+def test_the_state_machine_asks_and_takes_rounds():
+    search = ThresholdSearch()
+    assert search.pending() == [10.0, 20.0, 30.0, 40.0] and not search.done
+    with pytest.raises(ValueError):
+        search.give([monotone(28.3)(10.0)])
+    search.give([monotone(28.3)(a) for a in search.pending()])
+    assert search.pending() == pytest.approx([28.05, 28.55])
+    search.give([monotone(28.3)(a) for a in search.pending()])
+    assert search.done and search.pending() == [] and search.rounds == 2
+    assert search.outcome().threshold_mm == pytest.approx(28.05)
+
+
+def test_lockstep_gives_each_search_what_it_gives_alone_with_one_call_a_round():
+    cases = [monotone(28.3), monotone(61.0, 2.0), monotone(500.0), monotone(0.2)]
+    alone = [search_threshold(f) for f in cases]
+    calls = []
+
+    def many(requests):
+        calls.append(requests)
+        return [cases[i](a) for i, a in requests]
+
+    searches = [ThresholdSearch() for _ in cases]
+    together = run_searches(searches, lambda i, a: cases[i](a), many)
+    assert together == alone
+    assert len(calls) == max(s.rounds for s in searches)
+    assert {i for i, _ in calls[0]} == {0, 1, 2, 3} and len(calls[0]) == 16
+    assert sum(len(c) for c in calls) == sum(o.n_evaluations for o in alone)
+    for c in calls:  # each round asks each unfinished search once, in search order
+        assert [i for i, _ in c] == sorted(i for i, _ in c)
 
 
 # ------------------------------------------------------------------ plan, units, combine
@@ -124,6 +230,16 @@ def fake_simulator(scenario):
     assert scenario.outputs.time_histories is False
     return {"summary": {"safe": rate <= 0.6, "governing": "wheel_load_reduction_rate",
                         "wheel_load_reduction_rate_max": rate, "carbody_acc_max_ms2": 0.3}}
+
+
+def test_the_margin_is_the_smallest_relative_one_over_the_enforced_limits():
+    summary = {"safe": True, "governing": "carbody_acc_ms2", "carbody_acc_max_ms2": 1.0,
+               "limits": {"wheel_load_reduction_rate": 0.6, "carbody_acc_ms2": 1.3},
+               "margins": {"wheel_load_reduction_rate": 0.3, "carbody_acc_ms2": 0.3}}
+    ev = evaluation_from_summary(summary)
+    assert ev.margin == pytest.approx(0.3 / 1.3) and ev.indices == {"carbody_acc_max_ms2": 1.0}
+    assert evaluation_from_summary({**summary, "limits": {}, "margins": {}}).margin is None
+    assert evaluation_from_summary({"safe": False, "governing": None}).margin is None
 
 
 def test_plan_units_spans_the_grid_with_independent_json_units():
