@@ -39,11 +39,14 @@ search's pending amplitudes in one call; :func:`search_threshold` runs one.
 
 A search request (:class:`solver.scenario.ThresholdSearchSpec`) spans
 settlement kinds × speeds × transition lengths × ``n_realizations`` random
-irregularity draws. :func:`plan_units` splits it into independent JSON units
-(one row × one realisation: a whole search), :func:`run_unit` runs one with the
-real simulator, :func:`combine` assembles the SPEC section 3.1 result (with the
-threshold's mean and 5th percentile over realisations), so the service can fan
-units out to many workers.
+irregularity draws: one search per row × realisation. :func:`plan_units` splits
+it into independent JSON units, one per model (speed × transition length), each
+holding the searches that share that model (the rows that differ only by
+settlement kind or pier, and their realisations), so one batch carries every
+round of all of them. :func:`run_unit` runs a unit with the real simulator,
+:func:`combine` assembles the SPEC section 3.1 result from the per-search
+results (with the threshold's mean and 5th percentile over realisations), so the
+service can fan units out to many workers.
 """
 
 from __future__ import annotations
@@ -448,23 +451,30 @@ def _unit_scenario(spec: ThresholdSearchSpec, key: dict[str, Any], realization: 
 
 
 def plan_units(spec: ThresholdSearchSpec | dict[str, Any]) -> list[dict[str, Any]]:
-    """Independent JSON-able units, one per row × realisation, in row order.
+    """Independent JSON-able units, one per model (speed × transition length), in row order.
 
-    Each unit: ``{"unit", "row", "realization", "key": {kind, pier, speed_kmh,
-    transition_length_m}, "scenario": {...}, "search": {tolerance_mm, max_amplitude_mm,
-    coarse_step_mm}}``; the scenario's settlement amplitude is set by :func:`run_unit`.
+    A unit holds every search that shares its model (the rows that differ only by
+    settlement kind or pier, each with its realisations), so :func:`run_unit` steps them
+    in lockstep, one batch a round: ``{"unit", "searches": [{"index", "row",
+    "realization", "key": {kind, pier, speed_kmh, transition_length_m}, "scenario": {...},
+    "search": {tolerance_mm, max_amplitude_mm, coarse_step_mm}}, ...]}``. ``index`` numbers
+    the searches of the request (row × realisation, ``row * n_realizations + realization``);
+    the scenario's settlement amplitude is set by :func:`run_unit`.
     """
     spec = _as_spec(spec)
     _check_spec(spec)
     search = {"tolerance_mm": spec.tolerance_mm, "max_amplitude_mm": spec.max_amplitude_mm,
               "coarse_step_mm": COARSE_STEP_MM}
-    units = []
+    units: dict[tuple[float, float], dict[str, Any]] = {}
     for row, key in enumerate(_row_keys(spec)):
+        model = (key["speed_kmh"], key["transition_length_m"])
+        unit = units.setdefault(model, {"unit": len(units), "searches": []})
         for r in range(spec.n_realizations):
-            scenario = to_dict(_unit_scenario(spec, key, r))
-            units.append({"unit": len(units), "row": row, "realization": r, "key": key,
-                          "scenario": scenario, "search": dict(search)})
-    return units
+            unit["searches"].append({
+                "index": row * spec.n_realizations + r, "row": row, "realization": r,
+                "key": key, "scenario": to_dict(_unit_scenario(spec, key, r)),
+                "search": dict(search)})
+    return list(units.values())
 
 
 def _as_spec(spec: ThresholdSearchSpec | dict[str, Any]) -> ThresholdSearchSpec:
@@ -484,56 +494,80 @@ def evaluation_from_summary(summary: dict[str, Any]) -> Evaluation:
 
 def run_unit(unit: dict[str, Any], progress: Progress | None = None, *,
              simulator: Callable[[Scenario], dict[str, Any]] | None = None) -> dict[str, Any]:
-    """Run one unit's search with the simulator (default :func:`solver.simulate.simulate`).
+    """Run one unit's searches in lockstep (:func:`run_searches`).
 
-    Returns the unit's identity (``unit``, ``row``, ``realization``, ``key``, ``seed``)
-    and its :class:`ThresholdOutcome` as a dict.
+    With the default simulator each round is one :func:`solver.batch.simulate_batch` call
+    over every pending (search, amplitude) of the unit (its runs share the model, so they
+    share a factor; the verdicts are :func:`solver.simulate.simulate`'s own, as
+    tests/solver/test_batch.py checks); a failing batch is run again one scenario at a
+    time with ``simulate``. A given ``simulator`` (scenario -> SPEC 3.2 result) runs one
+    scenario at a time.
+
+    Returns ``{"unit", "results": [...]}``: for each of the unit's searches, in order, its
+    identity (``index``, ``row``, ``realization``, ``key``, ``seed``) and its
+    :class:`ThresholdOutcome` as a dict.
     """
-    # Each round is stepped in a batch sharing a factor (solver.batch.simulate_batch
-    # groups runs by the interlayer state prepare_run builds, so verdicts are simulate's own;
-    # tests/solver/test_batch.py compares them, bending 40 mm included).
-    evaluate_many = None
+    specs = unit["searches"]
+    scenarios = [scenario_from_dict(s["scenario"]) for s in specs]
+
+    def at(request: Request) -> Scenario:
+        i, amplitude_mm = request
+        sc = scenarios[i]
+        return replace(sc, settlement=replace(sc.settlement, amplitude_mm=amplitude_mm))
+
+    evaluate_many: Callable[[list[Request]], list[Evaluation]] | None = None
     if simulator is None:
         from solver.batch import simulate_batch  # the dynamics, imported when used
-        from solver.simulate import simulate as simulator
+        from solver.simulate import simulate
 
-        def evaluate_many(amplitudes_mm: list[float]) -> list[Evaluation]:
+        run_one: Callable[[Scenario], dict[str, Any]] = simulate
+
+        def evaluate_many(requests: list[Request]) -> list[Evaluation]:
             return [evaluation_from_summary(r["summary"])
-                    for r in simulate_batch([at(a) for a in amplitudes_mm])]
-    scenario = scenario_from_dict(unit["scenario"])
+                    for r in simulate_batch([at(q) for q in requests])]
+    else:
+        run_one = simulator
 
-    def at(amplitude_mm: float) -> Scenario:
-        return replace(scenario, settlement=replace(scenario.settlement, amplitude_mm=amplitude_mm))
+    def evaluate(i: int, amplitude_mm: float) -> Evaluation:
+        return evaluation_from_summary(run_one(at((i, amplitude_mm)))["summary"])
 
-    def evaluate(amplitude_mm: float) -> Evaluation:
-        return evaluation_from_summary(simulator(at(amplitude_mm))["summary"])
+    searches = [ThresholdSearch(**s["search"]) for s in specs]
+    outcomes = run_searches(searches, evaluate, evaluate_many, progress)
+    return {"unit": unit["unit"], "results": [
+        {"index": s["index"], "row": s["row"], "realization": s["realization"], "key": s["key"],
+         "seed": sc.irregularity.seed, **outcome.to_dict()}
+        for s, sc, outcome in zip(specs, scenarios, outcomes, strict=True)]}
 
-    outcome = search_threshold(evaluate, progress=progress, evaluate_many=evaluate_many,
-                               **unit["search"])
-    return {"unit": unit["unit"], "row": unit["row"], "realization": unit["realization"],
-            "key": unit["key"], "seed": scenario.irregularity.seed, **outcome.to_dict()}
+
+def search_results(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per-search results from :func:`run_unit`'s unit results (or per-search ones, kept)."""
+    return [r for res in results for r in (res["results"] if "results" in res else [res])]
 
 
 def combine(spec: ThresholdSearchSpec | dict[str, Any],
-            unit_results: list[dict[str, Any]]) -> dict[str, Any]:
-    """SPEC 3.1 threshold result from unit results (any subset: partial rows are marked).
+            results: list[dict[str, Any]]) -> dict[str, Any]:
+    """SPEC 3.1 threshold result from :func:`run_unit`'s results (any subset: partial rows
+    are marked); per-search results (the items of a unit's ``results``) are taken as well.
 
-    With ``n_realizations > 1`` a row carries ``threshold_mean_mm`` and ``threshold_p05_mm``
-    (5th percentile, linear interpolation) and ``threshold_mm`` is the 5th percentile (the
-    design value); a realisation with no threshold below the bound counts at the bound.
+    ``units_planned`` and ``units_done`` count searches (row × realisation), however they
+    were grouped into units. With ``n_realizations > 1`` a row carries ``threshold_mean_mm``
+    and ``threshold_p05_mm`` (5th percentile, linear interpolation) and ``threshold_mm`` is
+    the 5th percentile (the design value); a realisation with no threshold below the bound
+    counts at the bound.
     """
     spec = _as_spec(spec)
+    done = search_results(results)
     by_row: dict[int, list[dict[str, Any]]] = {}
-    for res in unit_results:
+    for res in done:
         by_row.setdefault(res["row"], []).append(res)
     rows = [_combine_row(key, sorted(by_row.get(i, []), key=lambda r: r["realization"]), spec)
             for i, key in enumerate(_row_keys(spec))]
-    n_units = len(rows) * spec.n_realizations
+    n_searches = len(rows) * spec.n_realizations
     return {"rows": rows, "standard": spec.standard, "limits": _limits(spec),
             "tolerance_mm": spec.tolerance_mm, "max_amplitude_mm": spec.max_amplitude_mm,
             "coarse_step_mm": COARSE_STEP_MM, "n_realizations": spec.n_realizations,
-            "units_planned": n_units, "units_done": len(unit_results),
-            "complete": len(unit_results) >= n_units}
+            "units_planned": n_searches, "units_done": len(done),
+            "complete": len(done) >= n_searches}
 
 
 def _combine_row(key: dict[str, Any], results: list[dict[str, Any]],

@@ -11,8 +11,9 @@ message unacknowledged (``acks_late`` + ``reject_on_worker_lost``), so Celery
 delivers it again. A whole worker killed (SIGKILL, a lost machine) leaves its
 job ``running`` under the worker's name, whose heartbeat then stops: every
 worker's heartbeat thread runs :func:`reap`, which puts such a simulation back
-to ``queued`` and sends it again, and sends a search's orphaned runs again (on Redis the broker would only redeliver it
-after the visibility timeout; the embedded transport never would). Redelivery
+to ``queued`` and sends it again, and sends a search's orphaned units again
+(on Redis the broker would only redeliver it after the visibility timeout; the
+embedded transport never would). Redelivery
 is idempotent: :func:`start` runs a job only if it is queued or its claimant
 is dead (or is this very worker, after a lost pool process), the result is
 written once and a finished job's duplicate is skipped. Workers' job-store
@@ -20,8 +21,12 @@ calls retry a lost Redis connection for ``worker_store_retry_s``, so a Redis
 restart pauses a run instead of failing it.
 
 A threshold search is planned here and fanned out as a Celery group of
-independent runs; each run stores its row, and the run that completes the
-set combines them (claimed once, atomically, through the job store).
+independent units, each the searches (row × realisation) that share one model,
+stepped together; a unit stores each of its searches' results under the
+search's index, and the unit that completes the set combines them (claimed
+once, atomically, through the job store). A search record's ``runs_planned``
+and ``runs_done`` count searches, so its progress and partial rows read as
+rows × realisations however they are grouped.
 """
 
 from __future__ import annotations
@@ -199,14 +204,19 @@ def reap(store: JobStore, alive_s: float, send: Callable[[str, list[Any]], Any],
 
 
 def run_key(index: int) -> str:
-    """The search record's field naming the worker of run ``index``."""
+    """The search record's field naming the worker of unit ``index``."""
     return f"run{index}_worker"
+
+
+def unit_stored(done: dict[int, Any], unit: dict[str, Any]) -> bool:
+    """Whether every search of ``unit`` has its result stored (``done``: the stored ones)."""
+    return all(search["index"] in done for search in unit["searches"])
 
 
 def reap_runs(store: JobStore, record: Record, alive_s: float,
               send: Callable[[str, list[Any]], Any]) -> list[str]:
-    """Send again each run of a search whose worker went silent before storing its row
-    (the runs are planned again from the request: the plan is deterministic)."""
+    """Send again each unit of a search whose worker went silent before storing its rows
+    (the units are planned again from the request: the plan is deterministic)."""
     from solver.threshold import plan_units
 
     job_id, done, units = record["id"], None, None
@@ -216,12 +226,12 @@ def reap_runs(store: JobStore, record: Record, alive_s: float,
             continue
         index = int(key[3:-7])
         done = store.units(job_id) if done is None else done
-        if index in done or alive(store, claimant, alive_s):
+        units = plan_units(threshold_search_from_dict(record["request"])) if units is None \
+            else units
+        if unit_stored(done, units[index]) or alive(store, claimant, alive_s):
             continue
         if store.transition(job_id, frozenset({"running"}), expect={key: claimant}, **{key: None}):
-            units = plan_units(threshold_search_from_dict(record["request"])) if units is None \
-                else units
-            log.warning("search %s run %d: worker %s went silent; sent again", job_id, index,
+            log.warning("search %s unit %d: worker %s went silent; sent again", job_id, index,
                         claimant)
             send(THRESHOLD_UNIT, [job_id, index, units[index], record["request"]])
             sent.append(f"{job_id}/{index}")
@@ -279,7 +289,8 @@ def vehicle_presets_task() -> dict[str, dict[str, Any]]:
 
 
 def plan_search(store: JobStore, job_id: str, spec: dict[str, Any]) -> list[dict[str, Any]]:
-    """Plan a search's runs and mark the job running; [] if it ended or failed."""
+    """Plan a search's units and mark the job running (``runs_planned``: its searches);
+    [] if it ended or failed."""
     from solver.threshold import plan_units
 
     if not store.transition(job_id, ACTIVE, status="running"):
@@ -288,16 +299,20 @@ def plan_search(store: JobStore, job_id: str, spec: dict[str, Any]) -> list[dict
     if status != "ok":
         return []
     units: list[dict[str, Any]] = planned
-    store.transition(job_id, ACTIVE, runs_planned=len(units), runs_done=0, progress=0.0)
+    searches = sum(len(unit["searches"]) for unit in units)
+    store.transition(job_id, ACTIVE, runs_planned=searches, runs_done=0, progress=0.0)
     return units
 
 
-def finish_run(store: JobStore, job_id: str, index: int, row: dict[str, Any],
+def finish_run(store: JobStore, job_id: str, result: dict[str, Any],
                spec: dict[str, Any]) -> bool:
-    """Store one run's row; the caller completing the set combines. True if it did."""
-    from solver.threshold import combine
+    """Store a unit's result, one entry per search (under its index); the caller
+    completing the set combines. True if it did."""
+    from solver.threshold import combine, search_results
 
-    done = store.add_unit(job_id, index, row)
+    done = 0
+    for search in search_results([result]):
+        done = store.add_unit(job_id, search["index"], search)
     record = store.get(job_id) or {}
     planned = int(record.get("runs_planned") or 0)
     store.transition(job_id, ACTIVE, runs_done=done, progress=done / max(planned, 1))
@@ -313,10 +328,13 @@ def finish_run(store: JobStore, job_id: str, index: int, row: dict[str, Any],
     return True
 
 
-def start_run(store: JobStore, job_id: str, index: int, worker: str, alive_s: float) -> bool:
-    """Claim run ``index`` of a search for ``worker``, as :func:`start` claims a job."""
+def start_run(store: JobStore, job_id: str, unit: dict[str, Any], worker: str,
+              alive_s: float) -> bool:
+    """Claim a unit of a search for ``worker``, as :func:`start` claims a job (not if all
+    of its searches are stored)."""
+    index = unit["unit"]
     record = store.get(job_id)
-    if record is None or record["status"] not in ACTIVE or index in store.units(job_id):
+    if record is None or record["status"] not in ACTIVE or unit_stored(store.units(job_id), unit):
         return False
     claimant = record.get(run_key(index))
     if claimant not in (None, worker) and alive(store, claimant, alive_s):
@@ -328,20 +346,21 @@ def start_run(store: JobStore, job_id: str, index: int, worker: str, alive_s: fl
 def run_search_unit(store: JobStore, job_id: str, index: int, unit: dict[str, Any],
                     spec: dict[str, Any], reporter: ProgressReporter, worker: str = "local",
                     alive_s: float = 10.0) -> str:
-    """One run of a threshold search, recorded like a job of its own."""
+    """One unit of a threshold search (``index``: its place in the plan, ``unit["unit"]``),
+    recorded like a job of its own."""
     from solver.threshold import run_unit
 
-    if not start_run(store, job_id, index, worker, alive_s):
+    if not start_run(store, job_id, unit, worker, alive_s):
         return "skipped"
-    status, row = guarded(store, job_id, lambda: run_unit(unit, reporter))
+    status, result = guarded(store, job_id, lambda: run_unit(unit, reporter))
     if status != "ok":
         return status
-    return "combined" if finish_run(store, job_id, index, row, spec) else "stored"
+    return "combined" if finish_run(store, job_id, result, spec) else "stored"
 
 
 @celery_app.task(name="ridesafe.threshold_search", ignore_result=True)
 def threshold_search_task(job_id: str, spec: dict[str, Any]) -> int:
-    """Plan the search and fan its runs out as a group; returns the number of runs."""
+    """Plan the search and fan its units out as a group; returns the number of units."""
     units = plan_search(job_store(), job_id, spec)
     if units and job_store().claim(job_id, "fan-out"):  # a redelivered plan sends no second group
         group(threshold_unit_task.s(job_id, i, unit, spec) for i, unit in enumerate(units)).delay()

@@ -149,7 +149,7 @@ def test_threshold_search_status_shows_partial_rows(client, queue, store):
     assert queue.sent[0][0] == THRESHOLD_SEARCH
     store.transition(job_id, None, status="running", runs_planned=2)
     key = {"kind": "pier", "pier": 6, "speed_kmh": 350.0, "transition_length_m": 20.0}
-    store.add_unit(job_id, 1, {"unit": 1, "row": 1, "realization": 0, "key": key,
+    store.add_unit(job_id, 1, {"index": 1, "row": 1, "realization": 0, "key": key,
                                "threshold_mm": 12.5, "governing": "wheel_load_reduction_rate",
                                "evaluated": [], "warnings": [], "bracket_mm": [12.5, 13.0]})
     status = client.get(f"/v1/threshold-searches/{job_id}").json()

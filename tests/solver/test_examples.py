@@ -32,8 +32,10 @@ def test_every_example_is_a_valid_request(path):
     body = json.loads(path.read_text())
     if path.stem.startswith("threshold_search_"):
         spec = threshold_search_from_dict(body)
-        assert len(plan_units(spec)) == (len(spec.settlements) * len(spec.speeds_kmh)
-                                         * len(spec.transition_lengths_m))
+        units = plan_units(spec)  # one per model, holding its settlements' searches
+        assert len(units) == len(spec.speeds_kmh) * len(spec.transition_lengths_m)
+        assert [len(u["searches"]) for u in units] == [
+            len(spec.settlements) * spec.n_realizations] * len(units)
     else:
         scenario = scenario_from_dict(body)
         assert 200 <= scenario.speed_kmh <= 400

@@ -228,8 +228,11 @@ def fake_simulator(scenario):
         crossing *= 0.7
     rate = 0.6 * scenario.settlement.amplitude_mm / crossing
     assert scenario.outputs.time_histories is False
+    limits = {"wheel_load_reduction_rate": 0.6, "carbody_acc_ms2": 1.3}
+    margins = {"wheel_load_reduction_rate": 0.6 - rate, "carbody_acc_ms2": 1.3 - 0.3}
     return {"summary": {"safe": rate <= 0.6, "governing": "wheel_load_reduction_rate",
-                        "wheel_load_reduction_rate_max": rate, "carbody_acc_max_ms2": 0.3}}
+                        "wheel_load_reduction_rate_max": rate, "carbody_acc_max_ms2": 0.3,
+                        "limits": limits, "margins": margins}}
 
 
 def test_the_margin_is_the_smallest_relative_one_over_the_enforced_limits():
@@ -242,18 +245,41 @@ def test_the_margin_is_the_smallest_relative_one_over_the_enforced_limits():
     assert evaluation_from_summary({"safe": False, "governing": None}).margin is None
 
 
-def test_plan_units_spans_the_grid_with_independent_json_units():
+def test_plan_units_groups_the_searches_of_one_model():
     units = plan_units(small_spec())
-    assert len(units) == 2 * 2 * 2
-    keys = [u["key"] for u in units]
-    assert keys[0] == {"kind": "pier", "pier": 6, "speed_kmh": 250.0, "transition_length_m": 20.0}
-    assert keys[-1] == {"kind": "bending", "pier": None, "speed_kmh": 350.0,
-                        "transition_length_m": 40.0}
-    sc = scenario_from_dict(units[3]["scenario"])  # JSON round trip
+    assert [u["unit"] for u in units] == [0, 1, 2, 3]  # 2 speeds x 2 lengths
+    models = [{(s["key"]["speed_kmh"], s["key"]["transition_length_m"]) for s in u["searches"]}
+              for u in units]
+    assert models == [{(250.0, 20.0)}, {(250.0, 40.0)}, {(350.0, 20.0)}, {(350.0, 40.0)}]
+    for u in units:  # pier 6 and bending of one speed and length together
+        assert [(s["key"]["kind"], s["key"]["pier"]) for s in u["searches"]] == [
+            ("pier", 6), ("bending", None)]
+    searches = [s for u in units for s in u["searches"]]
+    assert sorted(s["index"] for s in searches) == list(range(8))
+    assert sorted(s["row"] for s in searches) == list(range(8))
+    first = units[0]["searches"][0]
+    assert first["key"] == {"kind": "pier", "pier": 6, "speed_kmh": 250.0,
+                            "transition_length_m": 20.0}
+    assert units[-1]["searches"][-1]["key"] == {"kind": "bending", "pier": None,
+                                                "speed_kmh": 350.0, "transition_length_m": 40.0}
+    sc = scenario_from_dict(units[3]["searches"][0]["scenario"])  # JSON round trip
     assert sc.speed_kmh == 350.0 and sc.line.transition.length_m == 40.0
     assert sc.settlement.kind == "pier" and sc.settlement.pier == 6
     assert sc.outputs.time_histories is False and sc.limits["standard"] == "TB10621-2014"
-    assert [u["unit"] for u in units] == list(range(8))
+    assert first["search"] == {"tolerance_mm": 0.5, "max_amplitude_mm": 80.0,
+                               "coarse_step_mm": 10.0}
+
+
+def test_realisations_share_their_row_unit():
+    base = Scenario(irregularity=IrregularitySpec(kind="psd", spectrum="china_hsr", seed=0))
+    spec = small_spec(base=base, speeds_kmh=[300.0], transition_lengths_m=[20.0, 30.0],
+                      n_realizations=3)
+    units = plan_units(spec)
+    assert len(units) == 2 and [len(u["searches"]) for u in units] == [6, 6]
+    assert [(s["row"], s["realization"], s["index"]) for s in units[1]["searches"]] == [
+        (1, 0, 3), (1, 1, 4), (1, 2, 5), (3, 0, 9), (3, 1, 10), (3, 2, 11)]
+    seeds = [scenario_from_dict(s["scenario"]).irregularity.seed for s in units[1]["searches"]]
+    assert seeds == [0, 1, 2, 0, 1, 2]
 
 
 def test_plan_refuses_what_cannot_be_searched():
@@ -281,20 +307,63 @@ def test_units_run_and_combine_into_rows():
     assert 27.5 <= pier350["threshold_mm"] <= 28.0
     assert pier350["governing"] == "wheel_load_reduction_rate"
     assert pier350["evaluated"][0]["indices"]["carbody_acc_max_ms2"] == 0.3
+    assert pier350["n_evaluations"] == 4 + 2  # linear in the amplitude: one interpolated pair
     assert rows[("pier", 250.0, 20.0)]["threshold_mm"] > pier350["threshold_mm"]
     assert rows[("pier", 350.0, 40.0)]["threshold_mm"] > pier350["threshold_mm"]
     assert rows[("bending", 350.0, 20.0)]["threshold_mm"] < pier350["threshold_mm"]
+
+
+def test_combine_over_grouped_units_equals_one_search_per_row():
+    spec = small_spec()
+    units = plan_units(spec)
+    grouped = combine(spec, [run_unit(u, simulator=fake_simulator) for u in units])
+    per_search = []
+    for s in sorted((s for u in units for s in u["searches"]), key=lambda s: s["index"]):
+        sc = scenario_from_dict(s["scenario"])
+
+        def evaluate(a, sc=sc):
+            at = replace(sc, settlement=replace(sc.settlement, amplitude_mm=a))
+            return evaluation_from_summary(fake_simulator(at)["summary"])
+        per_search.append({"row": s["row"], "realization": s["realization"], "key": s["key"],
+                           "seed": None, **search_threshold(evaluate, **s["search"]).to_dict()})
+    assert grouped == combine(spec, per_search)
+    assert [r["kind"] for r in grouped["rows"]] == ["pier"] * 4 + ["bending"] * 4
+
+
+def test_a_unit_steps_its_searches_in_lockstep_one_batch_a_round(monkeypatch):
+    import solver.batch
+    import solver.simulate
+
+    batches = []
+
+    def fake_batch(scenarios):
+        batches.append([(s.settlement.kind, s.settlement.amplitude_mm) for s in scenarios])
+        return [fake_simulator(s) for s in scenarios]
+
+    monkeypatch.setattr(solver.batch, "simulate_batch", fake_batch)
+    monkeypatch.setattr(solver.simulate, "simulate", fake_simulator)
+    seen = []
+    unit = plan_units(small_spec(speeds_kmh=[350.0], transition_lengths_m=[20.0]))[0]
+    batched = run_unit(unit, seen.append)
+    alone = run_unit(unit, simulator=fake_simulator)
+    assert batched == alone
+    assert len(batches) == 2  # coarse chunk, then the pair, for both searches together
+    assert batches[0] == [("pier", a) for a in (10.0, 20.0, 30.0, 40.0)] + [
+        ("bending", a) for a in (10.0, 20.0, 30.0, 40.0)]
+    assert len(batches[1]) == 4
+    assert seen == sorted(seen) and seen[-1] == pytest.approx(1.0)
 
 
 def test_realisations_give_mean_and_5th_percentile():
     base = Scenario(irregularity=IrregularitySpec(kind="psd", spectrum="china_hsr", seed=0))
     spec = ThresholdSearchSpec(base=base, speeds_kmh=[350.0], transition_lengths_m=[20.0],
                                settlements=[SettlementSpec(kind="pier", pier=6)], n_realizations=4)
-    units = plan_units(spec)
-    assert [scenario_from_dict(u["scenario"]).irregularity.seed for u in units] == [0, 1, 2, 3]
-    results = [run_unit(u, simulator=fake_simulator) for u in units]
-    row = combine(spec, results)["rows"][0]
+    (unit,) = plan_units(spec)
+    assert [scenario_from_dict(s["scenario"]).irregularity.seed
+            for s in unit["searches"]] == [0, 1, 2, 3]
+    row = combine(spec, [run_unit(unit, simulator=fake_simulator)])["rows"][0]
     each = [r["threshold_mm"] for r in row["realizations"]]
+    assert each == sorted(each) and each[-1] - each[0] > 3.0  # crossings 28, 29.4, 30.8, 32.2
     assert row["threshold_mean_mm"] == pytest.approx(np.mean(each))
     assert row["threshold_p05_mm"] == pytest.approx(np.percentile(each, 5))
     assert row["threshold_mm"] == row["threshold_p05_mm"] < row["threshold_mean_mm"]
@@ -305,9 +374,13 @@ def test_partial_results_mark_pending_rows():
     spec = small_spec()
     units = plan_units(spec)
     out = combine(spec, [run_unit(units[0], simulator=fake_simulator)])
-    assert not out["complete"] and out["units_done"] == 1
-    assert out["rows"][0]["complete"] and out["rows"][0]["threshold_mm"] is not None
-    assert not out["rows"][1]["complete"] and out["rows"][1]["threshold_mm"] is None
+    assert not out["complete"] and out["units_done"] == 2 and out["units_planned"] == 8
+    done = {(r["kind"], r["speed_kmh"], r["transition_length_m"]): r["complete"]
+            for r in out["rows"]}
+    assert [k for k, ok in done.items() if ok] == [("pier", 250.0, 20.0), ("bending", 250.0, 20.0)]
+    assert out["rows"][0]["threshold_mm"] is not None and out["rows"][1]["threshold_mm"] is None
+    one = run_unit(units[0], simulator=fake_simulator)["results"][1]  # a single search's result
+    assert combine(spec, [one])["units_done"] == 1
 
 
 # ------------------------------------------------------------------ the real simulator, end to end
@@ -328,10 +401,18 @@ def test_real_small_model_search_end_to_end():
                                settlements=[SettlementSpec(kind="bending")],
                                tolerance_mm=10.0, max_amplitude_mm=80.0)
     (unit,) = plan_units(spec)
-    unit["search"]["coarse_step_mm"] = 40.0  # coarse settings: 40, 80, then 2 bisections
-    result = combine(spec, [run_unit(unit)])
+    (search,) = unit["searches"]
+    search["search"]["coarse_step_mm"] = 40.0  # coarse settings: one chunk 40, 80, then pairs
+    result = combine(spec, [run_unit(unit)])  # simulate_batch a round, verdicts simulate's
     row = result["rows"][0]
-    assert result["complete"] and row["n_evaluations"] == len(row["evaluated"]) == 2 + 2
+    assert result["complete"] and row["n_evaluations"] == len(row["evaluated"])
+    assert row["n_evaluations"] == 2 + 2  # 40 safe, 80 unsafe, then one interpolated pair
+    by_order = sorted(row["evaluated"], key=lambda p: p["order"])
+    assert [p["amplitude_mm"] for p in by_order[:2]] == [40.0, 80.0] and by_order[0]["safe"]
+    m40, m80 = by_order[0]["margin"], by_order[1]["margin"]
+    crossing = 40.0 + 40.0 * m40 / (m40 - m80)  # the margins' linear crossing, about 46 mm
+    assert [p["amplitude_mm"] for p in by_order[2:]] == pytest.approx(
+        [max(crossing - 5.0, 42.5), min(crossing + 5.0, 77.5)])
     # an 8 permil kink over 10 m at 300 km/h unloads a wheel beyond the 0.6 limit
     eighty = next(p for p in row["evaluated"] if p["amplitude_mm"] == 80.0)
     assert not eighty["safe"] and eighty["indices"]["wheel_load_reduction_rate_max"] > 0.6
@@ -340,9 +421,16 @@ def test_real_small_model_search_end_to_end():
     for p in row["evaluated"]:  # every point is the simulator's own verdict at that amplitude
         assert p["safe"] == (p["indices"]["wheel_load_reduction_rate_max"] <= 0.6
                              and p["indices"]["carbody_acc_max_ms2"] <= 1.3)
+        assert p["safe"] == (p["margin"] >= 0.0)
     first_unsafe = min(p["amplitude_mm"] for p in row["evaluated"] if not p["safe"])
     assert hi == first_unsafe
-    # re-running the simulator at the bracket's unsafe end gives the same verdict
-    again = replace(scenario_from_dict(unit["scenario"]),
-                    settlement=SettlementSpec(kind="bending", amplitude_mm=hi))
-    assert simulate(again)["summary"]["safe"] is False
+    # re-running the simulator at the bracket's ends gives the same verdicts and margins
+    sc = scenario_from_dict(search["scenario"])
+    for end, safe in ((hi, False), (lo, True)):
+        if end == 0.0:
+            continue
+        again = simulate(replace(sc, settlement=SettlementSpec(kind="bending", amplitude_mm=end)))
+        point = next(p for p in row["evaluated"] if p["amplitude_mm"] == end)
+        assert again["summary"]["safe"] is safe
+        assert evaluation_from_summary(again["summary"]).margin == pytest.approx(
+            point["margin"], rel=1e-6, abs=1e-9)

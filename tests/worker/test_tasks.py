@@ -110,12 +110,13 @@ SEARCH_2X1 = {"speeds_kmh": [250.0, 350.0], "transition_lengths_m": [20.0],
               "settlements": [{"kind": "pier", "pier": 6}]}
 
 
-def unit_row(unit, threshold_mm):
-    """What run_unit returns for a unit (its identity and outcome), without running it."""
-    return {"unit": unit["unit"], "row": unit["row"], "realization": unit["realization"],
-            "key": unit["key"], "seed": None, "threshold_mm": threshold_mm,
-            "governing": "wheel_load_reduction_rate", "bracket_mm": [threshold_mm, None],
-            "n_evaluations": 1, "evaluated": [], "warnings": []}
+def unit_result(unit, *thresholds_mm):
+    """What run_unit returns for a unit (its id and each search's outcome), without running."""
+    return {"unit": unit["unit"], "results": [
+        {"index": s["index"], "row": s["row"], "realization": s["realization"], "key": s["key"],
+         "seed": None, "threshold_mm": t, "governing": "wheel_load_reduction_rate",
+         "bracket_mm": [t, t + 0.5], "n_evaluations": 1, "evaluated": [], "warnings": []}
+        for s, t in zip(unit["searches"], thresholds_mm, strict=True)]}
 
 
 def test_a_search_plans_its_runs_and_the_last_run_combines_once(store):
@@ -125,14 +126,39 @@ def test_a_search_plans_its_runs_and_the_last_run_combines_once(store):
     spec = scenario_payload(ThresholdSearchIn.model_validate(SEARCH_2X1))
     units = plan_search(store, "job1", spec)
     assert len(units) == 2 and store.get("job1")["runs_planned"] == 2
-    assert not finish_run(store, "job1", 1, unit_row(units[1], 7.5), spec)
+    assert not finish_run(store, "job1", unit_result(units[1], 7.5), spec)
     assert store.get("job1")["progress"] == 0.5 and store.get_result("job1") is None
-    assert finish_run(store, "job1", 0, unit_row(units[0], 12.5), spec)
-    assert not finish_run(store, "job1", 0, unit_row(units[0], 12.5), spec)  # redelivered
+    assert finish_run(store, "job1", unit_result(units[0], 12.5), spec)
+    assert not finish_run(store, "job1", unit_result(units[0], 12.5), spec)  # redelivered
     result = store.get_result("job1")
     assert [r["threshold_mm"] for r in result["rows"]] == [12.5, 7.5]
     assert [r["speed_kmh"] for r in result["rows"]] == [250.0, 350.0]
     assert result["complete"] and store.get("job1")["status"] == "succeeded"
+
+
+SEARCH_2X2 = {"speeds_kmh": [250.0, 350.0], "transition_lengths_m": [20.0],
+              "settlements": [{"kind": "pier", "pier": 6}, {"kind": "bending"}]}
+
+
+def test_a_unit_stores_one_entry_per_search_and_progress_counts_searches(store):
+    from worker.schemas import ThresholdSearchIn, scenario_payload
+    from worker.tasks import finish_run, plan_search
+
+    spec = scenario_payload(ThresholdSearchIn.model_validate(SEARCH_2X2))
+    units = plan_search(store, "job1", spec)  # pier 6 and bending of each speed together
+    assert [len(u["searches"]) for u in units] == [2, 2]
+    assert store.get("job1")["runs_planned"] == 4
+    assert not finish_run(store, "job1", unit_result(units[1], 7.5, 5.0), spec)
+    record = store.get("job1")
+    assert (record["runs_done"], record["progress"]) == (2, 0.5)
+    stored = store.units("job1")
+    assert sorted(stored) == [1, 3]  # rows pier 350 and bending 350 (row-major indices)
+    assert stored[3]["key"]["kind"] == "bending" and stored[3]["threshold_mm"] == 5.0
+    assert finish_run(store, "job1", unit_result(units[0], 12.5, 9.0), spec)
+    rows = store.get_result("job1")["rows"]
+    assert [(r["kind"], r["speed_kmh"], r["threshold_mm"]) for r in rows] == [
+        ("pier", 250.0, 12.5), ("pier", 350.0, 7.5), ("bending", 250.0, 9.0),
+        ("bending", 350.0, 5.0)]
 
 
 def test_a_search_the_solver_rejects_fails_with_its_field(store):
@@ -196,11 +222,32 @@ def test_a_search_run_is_claimed_once_and_given_up_by_a_silent_worker(store):
     from worker.tasks import start_run
 
     store.transition("job1", None, status="running", kind="threshold_search")
+    unit0 = {"unit": 0, "searches": [{"index": 0}, {"index": 2}]}
+    unit1 = {"unit": 1, "searches": [{"index": 1}, {"index": 3}]}
     store.beat("w1")
-    assert start_run(store, "job1", 0, "w1", alive_s=5)
-    assert not start_run(store, "job1", 0, "w2", alive_s=5)  # w1 beats: a duplicate
-    assert start_run(store, "job1", 1, "w2", alive_s=5)  # another run is free
+    assert start_run(store, "job1", unit0, "w1", alive_s=5)
+    assert not start_run(store, "job1", unit0, "w2", alive_s=5)  # w1 beats: a duplicate
+    assert start_run(store, "job1", unit1, "w2", alive_s=5)  # another unit is free
     store.forget_worker("w1")
-    assert start_run(store, "job1", 0, "w2", alive_s=5)
+    assert start_run(store, "job1", unit0, "w2", alive_s=5)
     store.add_unit("job1", 0, {"threshold_mm": 3.0})
-    assert not start_run(store, "job1", 0, "w3", alive_s=5)  # stored: never run again
+    assert start_run(store, "job1", unit0, "w3", alive_s=5)  # one of its two searches missing
+    store.add_unit("job1", 2, {"threshold_mm": 4.0})
+    assert not start_run(store, "job1", unit0, "w4", alive_s=5)  # stored: never run again
+
+
+def test_the_reaper_sends_again_only_the_units_with_searches_missing(store):
+    from worker.schemas import ThresholdSearchIn, scenario_payload
+    from worker.tasks import THRESHOLD_UNIT, plan_search, reap, run_key
+
+    spec = scenario_payload(ThresholdSearchIn.model_validate(SEARCH_2X2))
+    store.transition("job1", None, kind="threshold_search", request=spec)
+    units = plan_search(store, "job1", spec)
+    store.transition("job1", None, **{run_key(0): "w1", run_key(1): "w2"})
+    for search in units[0]["searches"]:  # unit 0 stored both its searches before w1 died
+        store.add_unit("job1", search["index"], {"threshold_mm": 1.0})
+    store.add_unit("job1", units[1]["searches"][0]["index"], {"threshold_mm": 2.0})
+    sent = []
+    assert reap(store, 5, lambda *a: sent.append(a)) == ["job1/1"]  # w1, w2 silent
+    assert sent == [(THRESHOLD_UNIT, ["job1", 1, units[1], spec])]
+    assert reap(store, 5, lambda *a: sent.append(a)) == []  # its claim was cleared: sent once
