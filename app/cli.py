@@ -139,7 +139,7 @@ def cmd_threshold(args: argparse.Namespace) -> int:
     from solver.threshold import run_threshold_search
 
     result = run_solver(lambda: run_threshold_search(threshold_search_from_dict(payload),
-                                                     progress_printer()))
+                                                     progress_printer(), args.processes))
     emit(result, args.output, threshold_summary)
     return OK
 
@@ -311,6 +311,9 @@ def parser() -> argparse.ArgumentParser:
         cmd = sub.add_parser(name, help=helptext)
         cmd.add_argument(target, help="request JSON file")
         cmd.add_argument("-o", "--output", help="write the result JSON here")
+        if name == "threshold":
+            cmd.add_argument("--processes", type=int, default=1,
+                             help="worker processes running the search's units side by side")
     serve = sub.add_parser("serve", help="run the API and a worker")
     serve.add_argument("--host", default="127.0.0.1")
     serve.add_argument("--port", type=int, default=8000)

@@ -603,12 +603,30 @@ def _realisation_stats(thresholds: list[float | None], bound_mm: float) -> dict[
 
 
 def run_threshold_search(spec: ThresholdSearchSpec | dict[str, Any],
-                         progress: Progress | None = None) -> dict[str, Any]:
-    """Plan, run every unit in turn, combine (the command line's path)."""
+                         progress: Progress | None = None, processes: int = 1) -> dict[str, Any]:
+    """Plan, run every unit, combine (the command line's and the report's path).
+
+    processes : worker processes running units side by side (1: in this process). Units
+        are independent; the longest (slowest speed: most steps) are started first.
+    """
     spec = _as_spec(spec)
     units = plan_units(spec)
+    if processes < 1:
+        raise InvalidModelError("processes must be at least 1", field="processes")
+    if processes == 1 or len(units) == 1:
+        results = []
+        for i, unit in enumerate(units):
+            step = None if progress is None else (lambda f, i=i: progress((i + f) / len(units)))
+            results.append(run_unit(unit, step))
+        return {**combine(spec, results), "search": to_dict(spec)}
+    import multiprocessing as mp  # only for the multi-process path
+
+    order = sorted(units, key=lambda u: u["searches"][0]["key"]["speed_kmh"])
     results = []
-    for i, unit in enumerate(units):
-        step = None if progress is None else (lambda f, i=i: progress((i + f) / len(units)))
-        results.append(run_unit(unit, step))
+    with mp.get_context("spawn").Pool(min(processes, len(units))) as pool:
+        for res in pool.imap_unordered(run_unit, order):
+            results.append(res)
+            if progress is not None:
+                progress(len(results) / len(units))
+    results.sort(key=lambda r: r["unit"])
     return {**combine(spec, results), "search": to_dict(spec)}

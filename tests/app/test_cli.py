@@ -79,7 +79,7 @@ def test_threshold_writes_rows(write, tmp_path, capsys):
               "speeds_kmh": [300], "transition_lengths_m": [20],
               "settlements": [{"kind": "pier", "pier": 3}], "tolerance_mm": 5,
               "max_amplitude_mm": 10}
-    assert main(["threshold", write(search)]) == 0
+    assert main(["threshold", write(search), "--processes", "2"]) == 0
     table = capsys.readouterr().out.splitlines()
     assert table[0].split() == ["kind", "pier", "speed_kmh", "transition_m", "threshold_mm",
                                 "governing"]

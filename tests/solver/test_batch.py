@@ -134,7 +134,7 @@ def test_threshold_coarse_scan_through_evaluate_many_gives_the_same_search():
     from solver.threshold import Evaluation, search_threshold
 
     def evaluate(a):
-        if a == 70.0:
+        if a == 40.0:
             raise DivergenceError("runaway", time_s=0.1, step=1)
         return Evaluation(safe=a <= 23.3, indices={"x": a}, governing="x")
 
@@ -146,7 +146,8 @@ def test_threshold_coarse_scan_through_evaluate_many_gives_the_same_search():
 
     plain = search_threshold(evaluate)
     batched = search_threshold(evaluate, evaluate_many=many)
-    assert calls == [[10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0]]  # one batch, then fallback
-    assert batched == plain
-    assert plain.threshold_mm == pytest.approx(23.125) and len(plain.evaluated) == 13
-    assert any("70 mm failed" in w for w in batched.warnings)
+    assert calls[0] == [10.0, 20.0, 30.0, 40.0]  # the first coarse chunk, one batch
+    assert batched == plain  # the failing batch ran again one at a time, same search
+    # no margins given: trisections of [20, 30], [20, 23.33] and [22.22, 23.33]
+    assert plain.threshold_mm == pytest.approx(22 + 26 / 27) and len(plain.evaluated) == 10
+    assert any("40 mm failed" in w for w in batched.warnings)

@@ -434,3 +434,21 @@ def test_real_small_model_search_end_to_end():
         assert again["summary"]["safe"] is safe
         assert evaluation_from_summary(again["summary"]).margin == pytest.approx(
             point["margin"], rel=1e-6, abs=1e-9)
+
+
+def test_worker_processes_give_the_same_search_as_one_process():
+    from solver.threshold import run_threshold_search
+
+    spec = ThresholdSearchSpec(base=scenario_from_dict(SMALL_LINE), speeds_kmh=[250.0, 300.0],
+                               transition_lengths_m=[10.0],
+                               settlements=[SettlementSpec(kind="bending")],
+                               tolerance_mm=10.0, max_amplitude_mm=20.0)
+    seen = []
+    one = run_threshold_search(spec)
+    two = run_threshold_search(spec, progress=seen.append, processes=2)
+    assert len(plan_units(spec)) == 2  # one unit per speed, run side by side
+    assert two["rows"] == one["rows"] and two["complete"]
+    assert seen == [0.5, 1.0]
+    with pytest.raises(InvalidModelError) as err:
+        run_threshold_search(spec, processes=0)
+    assert err.value.field == "processes"
