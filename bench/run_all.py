@@ -14,6 +14,7 @@ worker running the default model and a batch of 16.
 from __future__ import annotations
 
 import argparse
+import json
 import multiprocessing as mp
 import os
 import platform
@@ -23,11 +24,14 @@ import time
 import tracemalloc
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(ROOT / "tools"))
 
 from bench_dynamics import per_call_s  # noqa: E402
 
@@ -36,7 +40,7 @@ from solver.integrate import NEWMARK, Factor, integrate_batch, integrate_fast  #
 from solver.irregularity import build_irregularity  # noqa: E402
 from solver.scenario import IrregularitySpec, scenario_from_dict  # noqa: E402
 from solver.simulate import prepare_run, run_input, simulate  # noqa: E402
-from solver.threshold import bisection_steps, coarse_amplitudes  # noqa: E402
+from solver.threshold import coarse_amplitudes, run_threshold_search  # noqa: E402
 
 RESULTS = Path(__file__).with_name("RESULTS.md")
 METHODS = ("cholmod", "banded", "splu")
@@ -137,12 +141,6 @@ def _threshold_scenario(kind: str, speed_kmh: float, length_m: float, amplitude_
                                "settlement": settlement, "outputs": {"time_histories": False}})
 
 
-def _timed_run(args) -> float:
-    t0 = time.perf_counter()
-    out = simulate(_threshold_scenario(*args))
-    return time.perf_counter() - t0, out["meta"]["steps"]
-
-
 def coarse_groups() -> dict:
     """How the seed's coarse scan (10..80 mm) splits into runs sharing a factor, per kind."""
     out = {}
@@ -170,42 +168,50 @@ def coarse_scan(run: dict) -> dict:
             "single_s": single_s, "speedup": single_s / batch_s, "window": run}
 
 
-def _full_steps(speed_kmh: float) -> int:
-    sc = _threshold_scenario("pier", speed_kmh, 20.0, 10.0)
-    return round(sc.run.distance_m / (speed_kmh / 3.6 * sc.solver.dt_s))
+def _fig11_spec(**base: Any) -> dict:
+    """The seed's Fig. 11 threshold search (examples/threshold_search_fig11.json)."""
+    spec = json.loads((ROOT / "examples" / "threshold_search_fig11.json").read_text())
+    return {**spec, "base": {**spec.get("base", {}), **base}} if base else spec
 
 
-def threshold_map(per_speed: int, workers: tuple[int, ...], run: dict, speedup: float) -> dict:
-    """Measured threshold-run cost per step for each speed and process count; map extrapolated.
+def _search_counts(result: dict) -> dict:
+    rows = result["rows"]
+    return {"searches": len(rows), "runs": sum(r.get("n_evaluations", 0) for r in rows),
+            "units": result.get("units_planned")}
 
-    Runs cover ``run`` (a window of the passage when given); their cost per step times the
-    full passage's steps gives the full run's time.
-    """
-    speeds, lengths, kinds = (250.0, 300.0, 350.0), (20.0, 30.0, 40.0), ("pier", "bending")
-    n_coarse = len(coarse_amplitudes(10.0, 80.0))
-    n_eval = n_coarse + bisection_steps(10.0, 0.5)
-    out: dict = {"evaluations_per_search": n_eval, "units": len(speeds) * len(lengths) * 2,
-                 "by_workers": {}, "window": run}
-    ctx = mp.get_context("spawn")
-    for w in workers:
-        jobs = [(kinds[i % 2], v, lengths[i % 3], 5.0 + 10.0 * i, run) for v in speeds
-                for i in range(per_speed * w)]
+
+def threshold_scaling(run: dict, processes: tuple[int, ...] = (1, 2)) -> dict:
+    """Throughput of real searches (350 km/h; 20/30 m; pier 6 and bending) over a short
+    window of the passage with 1 and 2 worker processes, measured side by side."""
+    spec = {**_fig11_spec(run=run), "speeds_kmh": [350], "transition_lengths_m": [20, 30]}
+    out: dict = {"window": run, "by_processes": {}}
+    for p in processes:
         t0 = time.perf_counter()
-        with ctx.Pool(w) as pool:
-            timed = pool.map(_timed_run, jobs)
+        result = run_threshold_search(spec, processes=p)
         wall = time.perf_counter() - t0
-        concurrency = sum(t for t, _ in timed) / wall  # runs in progress at once, on average
-        full = {v: float(np.mean([t / n for job, (t, n) in zip(jobs, timed, strict=True)
-                                  if job[1] == v])) * _full_steps(v) for v in speeds}
-        map_s = sum(len(lengths) * len(kinds) * n_eval * t for t in full.values()) / concurrency
-        n_batched = n_eval - n_coarse + n_coarse / speedup  # coarse scan stepped as one batch
-        map_b = sum(len(lengths) * len(kinds) * n_batched * t for t in full.values())
-        map_b /= concurrency
-        out["by_workers"][w] = {"runs": len(jobs), "wall_s": wall, "concurrency": concurrency,
-                                "full_runs_per_min": 60 * concurrency / np.mean([*full.values()]),
-                                "full_run_s": full, "map_extrapolated_s": map_s,
-                                "map_batched_s": map_b}
+        counts = _search_counts(result)
+        out["by_processes"][p] = {**counts, "wall_s": wall,
+                                  "runs_per_min": 60.0 * counts["runs"] / wall,
+                                  "thresholds": [r["threshold_mm"] for r in result["rows"]]}
     return out
+
+
+def threshold_map(processes: int) -> dict:
+    """The whole Fig. 11 map, measured: full passages, tolerance 0.5 mm, ``processes`` workers.
+
+    Run through the validation report's cache (tools/validation_report.py), so
+    ``python tools/validation_report.py --full`` reports these very searches afterwards.
+    """
+    import validation_report as report
+
+    runner = report.Runner(report.DEFAULT_CACHE / "default", fresh=True, processes=processes)
+    t0 = time.perf_counter()
+    result = runner.search("threshold_search_fig11")
+    wall = time.perf_counter() - t0
+    return {"processes": processes, "wall_s": wall, **_search_counts(result),
+            "rows": [{k: r.get(k) for k in ("kind", "speed_kmh", "transition_length_m",
+                                             "threshold_mm", "governing", "n_evaluations")}
+                     for r in result["rows"]]}
 
 
 def _memory_child(k: int, distance_m: float, queue) -> None:
@@ -285,29 +291,37 @@ def write(res: dict, args) -> str:
               f"**{t['ratio_bare']:.2f}** (target <= 1.5); the run's own solves "
               f"{t['in_run_solve_ms']:.3f} ms/step; {t['newton_per_step']:.2f} Newton "
               "iterations per step", ""]
-    m, c, rz = res["threshold"], res["coarse"], res["realisations"]
-    window = (f"runs over a window {m['window']} of the passage, their cost per step times "
-              "the full passage's steps" if m["window"] else "full-passage runs")
+    c, rz, sc = res["coarse"], res["realisations"], res["scaling"]
     lines += ["## Threshold map of the seed (pier 6 and bending; 250/300/350 km/h; 20/30/40 m; "
-              "0.5 mm)", "",
-              f"{m['units']} searches x {m['evaluations_per_search']} runs each (8 coarse points "
-              "to 80 mm + 5 bisections; one more at 0 mm where nothing is safe), each run the "
-              "full default passage (256 m). Measured: real threshold runs (both kinds, "
-              f"amplitudes 5-15 mm), {window}, on a pool of worker processes. **The map's wall "
-              "time is extrapolated** from the per-speed full-run time and the pool's measured "
-              "concurrency (sum of run times / wall time), not measured whole.", "",
-              "| workers | runs measured | wall s | concurrency | full run s (250/300/350) | "
-              "full runs/min | map min, extrapolated | coarse scan batched |",
-              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
-    for w, r in m["by_workers"].items():
-        full = "/".join(f"{r['full_run_s'][v]:.1f}" for v in (250.0, 300.0, 350.0))
-        lines.append(f"| {w} | {r['runs']} | {r['wall_s']:.1f} | {r['concurrency']:.2f} | "
-                     f"{full} | {r['full_runs_per_min']:.2f} | "
-                     f"{r['map_extrapolated_s'] / 60:.1f} | {r['map_batched_s'] / 60:.1f} |")
-    ws = sorted(m["by_workers"])
-    if len(ws) == 2:
-        a, b = (m["by_workers"][w]["full_runs_per_min"] for w in ws)
-        lines += ["", f"Throughput {ws[1]} vs {ws[0]} processes: **{b / a:.2f}x** (runs/min)."]
+              "0.5 mm)", ""]
+    m = res.get("map")
+    if m:
+        lines += [f"Measured whole, full default passages (256 m, dt 1e-4 s), {m['processes']} "
+                  f"worker processes: **{m['wall_s'] / 60:.1f} min** (target <= 10) for "
+                  f"{m['searches']} searches in {m['units']} units of searches sharing a model, "
+                  f"{m['runs']} runs in all ({m['runs'] / m['searches']:.1f} per search).", "",
+                  "| kind | speed km/h | transition m | threshold mm | governing | runs |",
+                  "| --- | --- | --- | --- | --- | --- |"]
+        for r in m["rows"]:
+            thr = "none below bound" if r["threshold_mm"] is None else f"{r['threshold_mm']:.2f}"
+            lines.append(f"| {r['kind']} | {r['speed_kmh']:g} | {r['transition_length_m']:g} | "
+                         f"{thr} | {r['governing']} | {r['n_evaluations']} |")
+    else:
+        lines += ["Not measured in this run (`--map` measures it whole, about 20 minutes)."]
+    lines += ["", f"Scaling, real searches (350 km/h; 20/30 m; pier 6 and bending) over a window "
+                  f"{sc['window']} of the passage:", "",
+              "| processes | searches | runs | wall s | runs/min |",
+              "| --- | --- | --- | --- | --- |"]
+    for p, r in sc["by_processes"].items():
+        lines.append(f"| {p} | {r['searches']} | {r['runs']} | {r['wall_s']:.1f} | "
+                     f"{r['runs_per_min']:.1f} |")
+    ps = sorted(sc["by_processes"])
+    if len(ps) == 2:
+        one, two = (sc["by_processes"][p] for p in ps)
+        same_thr = "yes" if one["thresholds"] == two["thresholds"] else "NO"
+        lines += ["", f"Throughput {ps[1]} vs {ps[0]} processes: "
+                      f"**{two['runs_per_min'] / one['runs_per_min']:.2f}x** (runs/min); "
+                      f"the same thresholds from both: {same_thr}."]
     same = all(len(v["sizes"]) == 1 for v in c.values())
     why = ("separated interlayer springs are kept in the dynamic run by default, so K_eff "
            "does not depend on the settlement" if same else
@@ -318,8 +332,9 @@ def write(res: dict, args) -> str:
                   f"runs sharing a factor: {why}. Measured coarse scan of one search (pier 6, "
                   f"{rz['runs']} amplitudes, window {rz['window']}) in a group of {rz['group']}: "
                   f"batched {rz['batched_s']:.1f} s vs one at a time {rz['single_s']:.1f} s, "
-                  f"**{rz['speedup']:.2f}x** (model building and mapping included); the last "
-                  "column applies it to the map."]
+                  f"**{rz['speedup']:.2f}x** (model building and mapping included). A search "
+                  "unit steps the pier-6 and bending searches of one speed and transition "
+                  "length together, round by round."]
     mem = res["memory"]
     lines += ["", "## Peak memory of a worker (fresh process, ru_maxrss)", "",
               "- whole worker (model, mapping, stepping), peak RSS: one run "
@@ -336,6 +351,8 @@ def write(res: dict, args) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="shorter runs (about 10 minutes)")
+    parser.add_argument("--map", action="store_true",
+                        help="also measure the whole Fig. 11 threshold map (2 processes)")
     args = parser.parse_args()
     quick = args.quick
     setup = _default_setup(4.0 if quick else 12.0)  # batching window, m
@@ -349,9 +366,11 @@ def main() -> None:
     res["coarse"] = coarse_groups()
     res["realisations"] = coarse_scan({"start_m": 150.0, "distance_m": 12.0 if quick else 40.0})
     print("coarse scan done", flush=True)
-    res["threshold"] = threshold_map(1, (1, 2), {"start_m": 90.0, "distance_m": 40.0}
-                                     if quick else {}, res["realisations"]["speedup"])
-    print("threshold done", flush=True)
+    res["scaling"] = threshold_scaling({"start_m": 110.0, "distance_m": 40.0 if quick else 80.0})
+    print("threshold scaling done", flush=True)
+    if args.map:
+        res["map"] = threshold_map(2)
+        print("threshold map done", flush=True)
     res["memory"] = peak_memory(2.0 if quick else 10.0)
     print(write(res, args))
 

@@ -54,9 +54,9 @@ class Runner:
     """Runs (or loads from the cache) each named case, keyed by the solver's fingerprint."""
 
     def __init__(self, cache: Path, fresh: bool, solver: dict[str, Any] | None = None,
-                 cached_only: bool = False) -> None:
+                 cached_only: bool = False, processes: int = 2) -> None:
         self.cache, self.fresh, self.solver = cache, fresh, solver
-        self.cached_only = cached_only
+        self.cached_only, self.processes = cached_only, processes
         self.cache = cache = cache / solver_fingerprint()
         cache.mkdir(parents=True, exist_ok=True)
         self.wall_s: dict[str, float] = {}
@@ -86,7 +86,8 @@ class Runner:
         body = seed_cases.SEARCHES[name] if body is None else body
         if self.solver:
             body = {**body, "base": self._with_solver(body.get("base", {}))}
-        return self._cached(name, lambda: run_threshold_search(threshold_search_from_dict(body)))
+        return self._cached(name, lambda: run_threshold_search(threshold_search_from_dict(body),
+                                                               processes=self.processes))
 
 
     def _with_solver(self, body: dict[str, Any]) -> dict[str, Any]:
@@ -95,6 +96,7 @@ class Runner:
         return {**body, "solver": {**body.get("solver", {}), **self.solver}}
 
 
+DEFAULT_CACHE = Path.home() / ".cache" / "ridesafe-validation"  # then "default" or "coarse"
 # coarse settings for a quick look at the whole report (not the validation itself)
 COARSE = {"dt_s": 5e-4, "soil_element_size_m": 1.0, "girder_element_length_m": 2.0}
 
@@ -452,7 +454,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--full", action="store_true", help="run the whole Fig. 11 threshold grid")
     ap.add_argument("--fresh", action="store_true", help="ignore cached results")
-    ap.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "ridesafe-validation")
+    ap.add_argument("--cache", type=Path, default=DEFAULT_CACHE)
+    ap.add_argument("--processes", type=int, default=2,
+                    help="worker processes for the threshold searches (default 2)")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "validation.md")
     ap.add_argument("--coarse", action="store_true",
                     help="coarse mesh and 0.5 ms step: a quick look, not the validation")
@@ -460,7 +464,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="write the report from cached cases only; list the others as not run")
     args = ap.parse_args(argv)
     cache = args.cache / ("coarse" if args.coarse else "default")
-    run = Runner(cache, args.fresh, COARSE if args.coarse else None, args.cached_only)
+    run = Runner(cache, args.fresh, COARSE if args.coarse else None, args.cached_only,
+                 args.processes)
     fig = Figures(args.out.parent / "validation")
     start = time.perf_counter()
     sections = [("1. Undisturbed track", lambda: section_undisturbed(run, fig)),
