@@ -40,7 +40,7 @@ from solver.integrate import NEWMARK, Factor, integrate_batch, integrate_fast  #
 from solver.irregularity import build_irregularity  # noqa: E402
 from solver.scenario import IrregularitySpec, scenario_from_dict  # noqa: E402
 from solver.simulate import prepare_run, run_input, simulate  # noqa: E402
-from solver.threshold import coarse_amplitudes, run_threshold_search  # noqa: E402
+from solver.threshold import coarse_amplitudes, plan_units, run_threshold_search  # noqa: E402,E501
 
 RESULTS = Path(__file__).with_name("RESULTS.md")
 METHODS = ("cholmod", "banded", "splu")
@@ -177,7 +177,7 @@ def _fig11_spec(**base: Any) -> dict:
 def _search_counts(result: dict) -> dict:
     rows = result["rows"]
     return {"searches": len(rows), "runs": sum(r.get("n_evaluations", 0) for r in rows),
-            "units": result.get("units_planned")}
+            "units": len(plan_units(result["search"]))}
 
 
 def threshold_scaling(run: dict, processes: tuple[int, ...] = (1, 2)) -> dict:
