@@ -158,7 +158,8 @@ def test_separated_springs_are_kept_by_default_and_removed_on_request():
     under the train and forces reached 778 kN. So the dynamic default keeps them."""
     settled = {"settlement": {"kind": "pier", "pier": 6, "amplitude_mm": 10.0}}
     kept = prepare_run(scenario_from_dict(settled))
-    removed = prepare_run(scenario_from_dict({**settled, "solver": {"separated_springs": "removed"}}))
+    removed = prepare_run(scenario_from_dict({**settled,
+                                              "solver": {"separated_springs": "removed"}}))
     assert not kept.mapping.active.all()
     n_kept, n_removed = kept.model.system.K.nnz, removed.model.system.K.nnz
     stiffness_kept = kept.model.system.K.diagonal().sum()
