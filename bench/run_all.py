@@ -36,13 +36,20 @@ sys.path.insert(0, str(ROOT / "tools"))
 from bench_dynamics import per_call_s  # noqa: E402
 
 from solver.batch import plan_groups, simulate_batch  # noqa: E402
-from solver.integrate import NEWMARK, Factor, integrate_batch, integrate_fast  # noqa: E402
+from solver.integrate import (  # noqa: E402
+    NEWMARK,
+    Factor,
+    NewmarkCombos,
+    integrate_batch,
+    integrate_fast,
+)
 from solver.irregularity import build_irregularity  # noqa: E402
 from solver.scenario import IrregularitySpec, scenario_from_dict  # noqa: E402
 from solver.simulate import prepare_run, run_input, simulate  # noqa: E402
 from solver.threshold import coarse_amplitudes, plan_units, run_threshold_search  # noqa: E402,E501
 
 RESULTS = Path(__file__).with_name("RESULTS.md")
+MAP_RESULT = Path(__file__).with_name("threshold_map.json")  # the last whole-map measurement
 METHODS = ("cholmod", "banded", "splu")
 
 
@@ -116,18 +123,26 @@ def throughput(setup, repeats: int) -> dict:
     factor = Factor(_k_eff(setup))
     run = run_input(setup.model, setup.profile, setup.geometry, "average_acceleration", 0)
     b = np.random.default_rng(1).normal(size=setup.model.system.n_dof)
-    hist, bare = None, np.inf
+    combos = NewmarkCombos(run, 1)
+    combos.w[:-1, 0] = np.random.default_rng(2).normal(size=2 * combos.n)
+
+    def floor() -> None:  # what any Newmark step must do: the load product and the solve
+        factor.solve(combos.rhs())
+
+    hist, bare, least = None, np.inf, np.inf
     for _ in range(2):  # interleaved, best of two: the machine is shared
         h = integrate_fast(run, factor=factor)
         if hist is None or h.counters["wall_s"] < hist.counters["wall_s"]:
             hist = h
         bare = min(bare, per_call_s(lambda: factor.solve(b), repeats))
+        least = min(least, per_call_s(floor, repeats))
     n, steps = setup.model.system.n_dof, run.n_steps
     per_step = float(hist.counters["wall_s"]) / steps
     return {"dofs": n, "steps": steps, "factorization": factor.method,
             "per_step_ms": 1e3 * per_step,
             "dof_steps_per_s": n * steps / float(hist.counters["wall_s"]),
             "bare_solve_ms": 1e3 * bare, "ratio_bare": per_step / bare,
+            "floor_ms": 1e3 * least, "ratio_floor": least / bare, "mc_nnz": combos.MCf.nnz,
             "in_run_solve_ms": 1e3 * float(hist.counters["solve_s"]) / steps,
             "newton_per_step": hist.counters["newton_iterations"] / steps}
 
@@ -290,15 +305,21 @@ def write(res: dict, args) -> str:
               f"- per step / one bare solve pair ({t['bare_solve_ms']:.3f} ms): "
               f"**{t['ratio_bare']:.2f}** (target <= 1.5); the run's own solves "
               f"{t['in_run_solve_ms']:.3f} ms/step; {t['newton_per_step']:.2f} Newton "
-              "iterations per step", ""]
+              "iterations per step",
+              f"- the floor of any step of this model, the effective-load product with [M C f] "
+              f"({t.get('mc_nnz', 0)} entries, consistent mass) plus the solve pair: "
+              f"{t['floor_ms']:.3f} ms, **{t['ratio_floor']:.2f}x** the bare solve pair; the "
+              "contacts, the state update and recording add the rest", ""]
     c, rz, sc = res["coarse"], res["realisations"], res["scaling"]
     lines += ["## Threshold map of the seed (pier 6 and bending; 250/300/350 km/h; 20/30/40 m; "
               "0.5 mm)", ""]
     m = res.get("map")
     if m:
-        lines += [f"Measured whole, full default passages (256 m, dt 1e-4 s), {m['processes']} "
-                  f"worker processes: **{m['wall_s'] / 60:.1f} min** (target <= 10) for "
-                  f"{m['searches']} searches in {m['units']} units of searches sharing a model, "
+        when = f" on {m['date']} (`--map`)" if "date" in m else ""
+        lines += [f"Measured whole{when}, full default passages (256 m, dt 1e-4 s), "
+                  f"{m['processes']} worker processes: **{m['wall_s'] / 60:.1f} min** "
+                  f"(target <= 10) for {m['searches']} searches in {m['units']} units of "
+                  "searches sharing a model, "
                   f"{m['runs']} runs in all ({m['runs'] / m['searches']:.1f} per search).", "",
                   "| kind | speed km/h | transition m | threshold mm | governing | runs |",
                   "| --- | --- | --- | --- | --- | --- |"]
@@ -369,8 +390,11 @@ def main() -> None:
     res["scaling"] = threshold_scaling({"start_m": 110.0, "distance_m": 40.0 if quick else 80.0})
     print("threshold scaling done", flush=True)
     if args.map:
-        res["map"] = threshold_map(2)
+        res["map"] = {**threshold_map(2), "date": f"{datetime.now(UTC):%Y-%m-%d %H:%M UTC}"}
+        MAP_RESULT.write_text(json.dumps(res["map"], indent=1) + "\n")
         print("threshold map done", flush=True)
+    elif MAP_RESULT.exists():  # not measured this time: the last measurement, with its date
+        res["map"] = json.loads(MAP_RESULT.read_text())
     res["memory"] = peak_memory(2.0 if quick else 10.0)
     print(write(res, args))
 
