@@ -8,7 +8,12 @@ COPY solver ./solver
 COPY app ./app
 COPY worker ./worker
 COPY examples ./examples
-RUN pip install --no-cache-dir ".[flower]" \
+# CHOLMOD (the extra "fast": scikit-sparse builds against SuiteSparse) factors K_eff 1.8x
+# faster per solve than the banded Cholesky (bench/RESULTS.md); gcc only for that build
+RUN apt-get update \
+    && apt-get install -y --no-install-recommends libsuitesparse-dev gcc \
+    && pip install --no-cache-dir ".[flower,fast]" \
+    && apt-get purge -y gcc && apt-get autoremove -y && rm -rf /var/lib/apt/lists/* \
     && useradd --system --create-home ridesafe \
     && mkdir -p /var/lib/ridesafe && chown ridesafe /var/lib/ridesafe
 USER ridesafe

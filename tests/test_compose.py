@@ -64,7 +64,8 @@ def test_the_worker_scales_it_publishes_no_port_and_has_no_fixed_name():
 
 def test_the_dockerfile_installs_what_the_commands_need():
     text = (ROOT / "Dockerfile").read_text()
-    assert 'pip install --no-cache-dir ".[flower]"' in text
+    assert 'pip install --no-cache-dir ".[flower,fast]"' in text  # the CHOLMOD factor too
+    assert "libsuitesparse-dev" in text  # what scikit-sparse builds against
     for folder in ("solver", "app", "worker", "examples"):
         assert f"COPY {folder} ./{folder}" in text
 
