@@ -65,6 +65,7 @@ class JobCancelled(Exception):
 INCARNATION = uuid.uuid4().hex[:8]
 REQUEUE = {"simulation": SIMULATE}  # kinds the reaper sends again, by task name
 THRESHOLD_UNIT = "ridesafe.threshold_unit"
+THRESHOLD_SEARCH = "ridesafe.threshold_search"
 
 
 @lru_cache
@@ -184,6 +185,9 @@ def reap(store: JobStore, alive_s: float, send: Callable[[str, list[Any]], Any],
         record = store.get(job_id)
         if record is not None and record["status"] == "running" and record["kind"] == \
                 "threshold_search":
+            if not record.get("fanned_out") and record.get("worker"):  # still planning
+                sent += reap_plan(store, record, alive_s, send)
+                continue
             sent += reap_runs(store, record, alive_s, send)
         if record is None or record["status"] != "running" or record["kind"] not in REQUEUE:
             continue
@@ -201,6 +205,24 @@ def reap(store: JobStore, alive_s: float, send: Callable[[str, list[Any]], Any],
             send(REQUEUE[record["kind"]], [job_id, record.get("request")])
             sent.append(job_id)
     return sent
+
+
+def reap_plan(store: JobStore, record: Record, alive_s: float,
+              send: Callable[[str, list[Any]], Any]) -> list[str]:
+    """Queue the planning of a search again when its planner went silent before its units
+    were sent."""
+    job_id, planner = record["id"], record.get("worker")
+    if alive(store, planner, alive_s):
+        return []
+    if store.transition(job_id, frozenset({"running"}), expect={"worker": planner,
+                                                                "fanned_out": None},
+                        status="queued", worker=None, progress=0.0,
+                        requeued=int(record.get("requeued") or 0) + 1):
+        log.warning("search %s: planner %s went silent before sending its units; planned again",
+                    job_id, planner)
+        send(THRESHOLD_SEARCH, [job_id, record.get("request")])
+        return [job_id]
+    return []
 
 
 def run_key(index: int) -> str:
@@ -288,12 +310,13 @@ def vehicle_presets_task() -> dict[str, dict[str, Any]]:
     return {name: dataclasses.asdict(params) for name, params in PRESETS.items()}
 
 
-def plan_search(store: JobStore, job_id: str, spec: dict[str, Any]) -> list[dict[str, Any]]:
-    """Plan a search's units and mark the job running (``runs_planned``: its searches);
-    [] if it ended or failed."""
+def plan_search(store: JobStore, job_id: str, spec: dict[str, Any],
+                worker: str | None = None) -> list[dict[str, Any]]:
+    """Plan a search's units and mark the job running (``runs_planned``: its searches;
+    ``worker``: the planner, until the units are sent); [] if it ended or failed."""
     from solver.threshold import plan_units
 
-    if not store.transition(job_id, ACTIVE, status="running"):
+    if not store.transition(job_id, ACTIVE, status="running", worker=worker):
         return []
     status, planned = guarded(store, job_id, lambda: plan_units(threshold_search_from_dict(spec)))
     if status != "ok":
@@ -358,12 +381,28 @@ def run_search_unit(store: JobStore, job_id: str, index: int, unit: dict[str, An
     return "combined" if finish_run(store, job_id, result, spec) else "stored"
 
 
-@celery_app.task(name="ridesafe.threshold_search", ignore_result=True)
-def threshold_search_task(job_id: str, spec: dict[str, Any]) -> int:
+def fan_out(store: JobStore, job_id: str, units: list[dict[str, Any]],
+            send: Callable[[list[dict[str, Any]]], Any]) -> bool:
+    """Send the units once per planning attempt, then mark the search ``fanned_out``.
+
+    A redelivered plan of the same attempt sends no second group; a plan the reaper sent
+    again (its planner died before marking) is a new attempt and sends them, and a unit
+    that arrives twice runs once (:func:`start_run`). True if this call sent them."""
+    attempt = int((store.get(job_id) or {}).get("requeued") or 0)
+    if not units or not store.claim(job_id, f"fan-out-{attempt}"):
+        return False
+    send(units)
+    store.transition(job_id, ACTIVE, fanned_out=True, worker=None)
+    return True
+
+
+@celery_app.task(name=THRESHOLD_SEARCH, bind=True, ignore_result=True)
+def threshold_search_task(self: Any, job_id: str, spec: dict[str, Any]) -> int:
     """Plan the search and fan its units out as a group; returns the number of units."""
-    units = plan_search(job_store(), job_id, spec)
-    if units and job_store().claim(job_id, "fan-out"):  # a redelivered plan sends no second group
-        group(threshold_unit_task.s(job_id, i, unit, spec) for i, unit in enumerate(units)).delay()
+    store = job_store()
+    units = plan_search(store, job_id, spec, worker=worker_name(self.request.hostname))
+    fan_out(store, job_id, units, lambda us: group(
+        threshold_unit_task.s(job_id, i, unit, spec) for i, unit in enumerate(us)).delay())
     return len(units)
 
 

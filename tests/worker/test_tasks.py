@@ -251,3 +251,33 @@ def test_the_reaper_sends_again_only_the_units_with_searches_missing(store):
     assert reap(store, 5, lambda *a: sent.append(a)) == ["job1/1"]  # w1, w2 silent
     assert sent == [(THRESHOLD_UNIT, ["job1", 1, units[1], spec])]
     assert reap(store, 5, lambda *a: sent.append(a)) == []  # its claim was cleared: sent once
+
+
+def test_a_planner_dying_before_sending_the_units_is_planned_again_once(store):
+    from worker.schemas import ThresholdSearchIn, scenario_payload
+    from worker.tasks import THRESHOLD_SEARCH, fan_out, plan_search, reap
+
+    spec = scenario_payload(ThresholdSearchIn.model_validate(SEARCH_2X2))
+    store.transition("job1", None, kind="threshold_search", request=spec)
+    store.beat("w1")
+    units = plan_search(store, "job1", spec, worker="w1")
+    assert store.claim("job1", "fan-out-0")  # w1 claimed the fan-out, then died unsent
+    sent = []
+    assert reap(store, 5, lambda *a: sent.append(a)) == [] and not sent  # w1 still beats
+    store.forget_worker("w1")
+    assert reap(store, 5, lambda *a: sent.append(a)) == ["job1"]
+    assert reap(store, 5, lambda *a: sent.append(a)) == []  # queued again once only
+    assert sent == [(THRESHOLD_SEARCH, ["job1", spec])]
+    record = store.get("job1")
+    assert record["status"] == "queued" and record["requeued"] == 1
+    groups = []
+    again = plan_search(store, "job1", spec, worker="w2")
+    assert again == units  # the plan is deterministic
+    assert fan_out(store, "job1", again, groups.append)  # a new attempt: sent this time
+    assert not fan_out(store, "job1", again, groups.append)  # its redelivery sends nothing
+    assert groups == [units]
+    record = store.get("job1")
+    assert record["fanned_out"] and record["worker"] is None and record["status"] == "running"
+    store.beat("w3")
+    store.transition("job1", None, **{"run0_worker": "w3", "run1_worker": "w3"})
+    assert reap(store, 5, lambda *a: sent.append(a)) == []  # units run now: the plan is done

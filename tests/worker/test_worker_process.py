@@ -56,6 +56,10 @@ def test_a_killed_pool_process_makes_the_job_run_again(make_processes):
     assert httpx.get(f"{url}{location}/result", timeout=10).json()["summary"]["governing"]
 
 
+# several seconds of stepping (24 000 steps) even on a quiet machine: well past a 1 s limit
+LONG_RUN = {**RUN, "run": {"distance_m": 200}, "solver": {**RUN["solver"], "dt_s": 1e-4}}
+
+
 def test_a_run_past_its_soft_time_limit_fails_as_time_limit(make_processes):
     import httpx
 
@@ -64,7 +68,8 @@ def test_a_run_past_its_soft_time_limit_fails_as_time_limit(make_processes):
     procs.worker(pool="prefork")
     url = procs.api()
     procs.wait_until_ready(url)
-    location = httpx.post(f"{url}/v1/simulations", json=RUN, timeout=30).headers["Location"]
+    location = httpx.post(f"{url}/v1/simulations", json=LONG_RUN,
+                          timeout=30).headers["Location"]
 
     final = wait_end(procs, url + location, 60)
     assert final["status"] == "failed"
