@@ -34,6 +34,18 @@ def bending(amplitude_mm: float, speed_kmh: float, length_m: float, **extra: Any
             "settlement": {"kind": "bending", "amplitude_mm": amplitude_mm}, **extra}
 
 
+def abutment_with_fill(amplitude_mm: float) -> dict[str, Any]:
+    """Pier 6 (the abutment) settled by ``amplitude_mm`` together with the fill behind it.
+
+    Assumption for the sensitivity study: the fill's surface follows the abutment at its
+    back wall and tapers linearly to 0 at the end of the 20 m transition, so the rail has no
+    step at the abutment (a ``pier`` settlement moves the bearings only, SPEC 2.2).
+    """
+    settlement = {"kind": "profile", "piers_mm": [0, 0, 0, 0, 0, amplitude_mm],
+                  "soil_points": [[160.0, amplitude_mm], [180.0, 0.0]]}
+    return {"speed_kmh": 350, "settlement": settlement}
+
+
 SCENARIOS: dict[str, dict[str, Any]] = {
     # seed 4.2 text: 1.3 mm peak dynamic rail displacement on undisturbed track at 350 km/h
     "seed_undisturbed_350kmh": {"speed_kmh": 350, "outputs": PICTURES},
@@ -63,6 +75,11 @@ SCENARIOS: dict[str, dict[str, Any]] = {
     # REFERENCE section 2: literature fastener stiffness (4-6e7 N/m) instead of the seed's 3.7e8
     "seed_fastener_6e7_pier6_20mm_350kmh": pier6(
         20, line={"track": {"fastener_stiffness_N_m": 6.0e7}}),
+    # the step at the abutment: pier 6 alone (bearings) vs the abutment with its fill
+    "seed_pier6_10mm_350kmh": pier6(10),
+    "seed_pier6_28mm_350kmh": pier6(28),
+    "abutment_with_fill_10mm_350kmh": abutment_with_fill(10),
+    "abutment_with_fill_28mm_350kmh": abutment_with_fill(28),
     # seed section 3.2 / Table 1: mapping of 5 mm at pier 3 (POST /v1/mappings)
     "seed_mapping_pier3_5mm": {"settlement": {"kind": "pier", "pier": 3, "amplitude_mm": 5}},
 }

@@ -327,7 +327,14 @@ def section_thresholds(run: Runner, fig: Figures, full: bool) -> list[str]:
              "transition length."]
     if not full:
         lines += ["", "Only the 350 km/h pier-6 row is run by default; `--full` runs the whole "
-                  "grid (2 kinds × 3 speeds × 3 lengths, about 14 runs each) for the trends."]
+                  "grid (2 kinds × 3 speeds × 3 lengths, about 9 runs each) for the trends."]
+    else:
+        lines += ["", *threshold_trends(out["rows"], out["max_amplitude_mm"],
+                                        out["tolerance_mm"]), "",
+                  "Where the pier-6 thresholds do not follow the transition length: that "
+                  "settlement moves the abutment's bearings, and the step it leaves in the rail "
+                  "at the girder end (section 6c), not the graded fill behind the abutment, "
+                  "sets the response."]
     series = []
     for kind in ("pier", "bending"):
         for length in sorted({r["transition_length_m"] for r in out["rows"]}):
@@ -341,6 +348,92 @@ def section_thresholds(run: Runner, fig: Figures, full: bool) -> list[str]:
             series, title="Settlement threshold vs speed (seed Fig. 11)", xlabel="speed, km/h",
             ylabel="threshold, mm", markers=True), "Thresholds")]
     return lines + [""]
+
+
+def threshold_trends(rows: list[dict[str, Any]], bound_mm: float, tol_mm: float) -> list[str]:
+    """The seed's two trends checked on the grid: thresholds fall with speed, rise with length.
+
+    A row with no threshold below the bound counts at the bound (a lower bound); changes
+    within the search tolerance count as none.
+    """
+    def thr(r: dict[str, Any]) -> float:
+        return bound_mm if r["threshold_mm"] is None else float(r["threshold_mm"])
+
+    out = []
+    for kind in ("pier", "bending"):
+        mine = [r for r in rows if r["kind"] == kind]
+        speeds = sorted({r["speed_kmh"] for r in mine})
+        lengths = sorted({r["transition_length_m"] for r in mine})
+        grid = {(r["speed_kmh"], r["transition_length_m"]): thr(r) for r in mine}
+        falls = [all(grid[(a, L)] > grid[(b, L)] + tol_mm
+                     for a, b in zip(speeds, speeds[1:], strict=False)) for L in lengths]
+        rises = [all(grid[(v, a)] + tol_mm < grid[(v, b)]
+                     for a, b in zip(lengths, lengths[1:], strict=False)) for v in speeds]
+        spread = [max(grid[(v, L)] for L in lengths) - min(grid[(v, L)] for L in lengths)
+                  for v in speeds]
+        out.append(f"- {kind}: falls with speed at {sum(falls)} of {len(falls)} transition "
+                   f"lengths; rises with transition length at {sum(rises)} of {len(rises)} "
+                   f"speeds (by more than the {tol_mm:g} mm tolerance); largest change over "
+                   f"the lengths at one speed {max(spread):.2f} mm.")
+    return out
+
+
+def abutment_search(run: Runner) -> dict[str, Any]:
+    """Threshold of the abutment settling with its fill (350 km/h, 20 m): the same search
+    (:func:`solver.threshold.search_threshold`, TB 10621-2014 limits) on ``profile`` runs."""
+    from solver.batch import simulate_batch
+    from solver.threshold import evaluation_from_summary, search_threshold
+
+    def scenarios(amplitudes: list[float]):
+        return [scenario_from_dict(run._with_solver(seed_cases.abutment_with_fill(a)))
+                for a in amplitudes]
+
+    def many(amplitudes: list[float]):
+        return [evaluation_from_summary(r["summary"])
+                for r in simulate_batch(scenarios(amplitudes))]
+
+    return run._cached("abutment_with_fill_threshold_350kmh", lambda: search_threshold(
+        lambda a: many([a])[0], evaluate_many=many, tolerance_mm=0.5).to_dict())
+
+
+def section_abutment(run: Runner, full: bool) -> list[str]:
+    """Pier 6 moving its bearings only (a step at the abutment) vs with the fill behind it."""
+    keys = ["wheel_load_reduction_rate_max", "wheel_rail_force_max_kN", "wheel_rail_force_min_kN",
+            "carbody_acc_max_ms2"]
+    rows, steep = [], {}
+    for mm in (10, 28):
+        alone = run.scenario(f"seed_pier6_{mm}mm_350kmh")
+        fill = run.scenario(f"abutment_with_fill_{mm}mm_350kmh")
+        for k in keys:
+            rows.append([f"{mm} mm", k, alone["summary"][k], fill["summary"][k]])
+        for name, res in (("bearings only", alone), ("with its fill", fill)):
+            prof = res["settlement_profile"]
+            x, z = np.asarray(prof["x_m"], float), np.asarray(prof["rail_mm"], float)
+            steep[(mm, name)] = float(np.max(np.abs(np.diff(z) / np.diff(x))))
+    search = run.search("threshold_search_fig11" if full else "threshold_search_pier6_350kmh")
+    pier = next(r for r in search["rows"] if r["kind"] == "pier" and r["speed_kmh"] == 350
+                and r["transition_length_m"] == 20)
+    fill = abutment_search(run)
+    lines = ["## 6c. Pier 6 is the abutment: a step in the rail, or the fill going with it", "",
+             "A `pier` settlement moves that pier's bearings (SPEC §2.2). Pier 6 is the "
+             "abutment: its bearings drop, the fill behind its back wall does not, so the rail "
+             "must come back from the settled girder end to the fill within a few metres. If "
+             "the abutment settles as a body and takes the fill behind it along (a `profile` "
+             "settlement: bearings of pier 6 and the fill surface at the back wall by δ, the "
+             "fill tapering to 0 over the 20 m transition; an assumption for this comparison), "
+             "the step becomes a slope. No irregularity, 350 km/h.", "",
+             *table(["δ", "index", "bearings only", "with its fill"], rows), "",
+             "Steepest rail slope of the settlement profile, mm/m: "
+             + "; ".join(f"{mm} mm {name} {v:.2f}" for (mm, name), v in steep.items()), "",
+             *table(["model", "threshold, mm", "governing", "runs"],
+                    [["bearings only (`pier`)", pier["threshold_mm"], pier["governing"],
+                      pier["n_evaluations"]],
+                     ["abutment with its fill (`profile`)", fill["threshold_mm"],
+                      fill["governing"], fill["n_evaluations"]]]), "",
+             "Seed: 28 mm at 350 km/h. The seed does not say whether its pier-6 settlement "
+             "carries the fill; the threshold depends on it far more than on any parameter "
+             "we varied.", ""]
+    return lines
 
 
 def hanging_track(name: str, body: dict[str, Any], solver_overrides: dict[str, Any] | None,
@@ -393,6 +486,11 @@ def section_hanging(run: Runner) -> list[str]:
 
 DIFFERENCES = """## 7. Why our numbers differ from the seed's
 
+- **Pier 6 is the abutment.** A `pier` settlement moves bearings only (SPEC §2.2), which
+  leaves a step in the rail where the settled girder meets the unmoved fill; that step, not
+  any track parameter, sets our low pier-6 threshold. With the fill settling along with the
+  abutment the threshold at 350 km/h comes out close to the seed's 28 mm (section 6c).
+
 - **Vehicle.** The seed takes its train parameters from its Ref. [31] without listing them; we
   use the CRH2-class set of REFERENCE §1 (static wheel load 61.7 kN).
 - **Irregularity.** The seed's Fig. 10 irregularity is not given as data; where the seed adds
@@ -419,6 +517,7 @@ def section_summary(run: Runner, full: bool) -> list[str]:
     search = run.search("threshold_search_fig11" if full else "threshold_search_pier6_350kmh")
     pier350 = next(r for r in search["rows"] if r["kind"] == "pier" and r["speed_kmh"] == 350
                    and r["transition_length_m"] == 20)
+    fill = abutment_search(run)
     bend = [run.scenario(n)["summary"]["carbody_acc_max_ms2"] for n in (
         "seed_fig19a_bending_18mm_250kmh", "seed_fig19a_bending_18mm_300kmh",
         "seed_fig19a_bending_18mm_350kmh", "seed_fig20_bending_19mm_350kmh")]
@@ -429,8 +528,10 @@ def section_summary(run: Runner, full: bool) -> list[str]:
     rows = [
         ["peak rail displacement, undisturbed, 350 km/h", "1.3 mm",
          f"{und['rail_displacement_max_mm']:.2f} mm"],
-        ["pier 6 threshold at 350 km/h (20 m transition)", "28 mm",
-         f"{pier350['threshold_mm']} mm ({pier350['governing']})"],
+        ["pier 6 threshold at 350 km/h (20 m transition), bearings only (`pier`)", "28 mm",
+         f"{pier350['threshold_mm']:.2f} mm ({pier350['governing']})"],
+        ["the same with the fill settling along with the abutment (section 6c)", "28 mm",
+         f"{fill['threshold_mm']:.2f} mm ({fill['governing']})"],
         ["wheel-load peak, pier 6 15 → 25 mm", "+5 to +10 %",
          pct(p25["wheel_rail_force_max_kN"], p15["wheel_rail_force_max_kN"])],
         ["car body in the bending cases", "< 0.13 g (1.27 m/s²)", f"max {max(bend):.2f} m/s²"],
@@ -474,7 +575,8 @@ def main(argv: list[str] | None = None) -> int:
                 ("4. Transition-zone bending", lambda: section_bending(run, fig)),
                 ("5. Fastener stiffness", lambda: section_fastener(run)),
                 ("6. Settlement thresholds", lambda: section_thresholds(run, fig, args.full)),
-                ("6b. Separated springs", lambda: section_hanging(run))]
+                ("6b. Separated springs", lambda: section_hanging(run)),
+                ("6c. Pier 6 and the fill", lambda: section_abutment(run, args.full))]
     body = [line for title, make in sections for line in _or_missing(title, make)]
     body = _or_missing("Summary against the seed", lambda: section_summary(run, args.full)) + body
     body.append(DIFFERENCES)
