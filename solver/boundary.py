@@ -10,9 +10,10 @@ applied on the far side (``x`` normal) and the bottom (``z`` normal) of the
 structured soil mesh. The near side is not an open boundary: it is the back
 wall of the abutment, a massive pile-founded structure (assumption: rigid,
 rough), so the fill is tied to it horizontally and vertically by the seed's
-strong springs (App. III). A ``pier`` settlement of the abutment moves its
-bearings only (SPEC §2.2), not these ties; a settlement that drags the fill
-too is a ``profile`` with soil points. An open boundary there would leave the
+strong springs (App. III). A ``pier`` settlement of the abutment moves it as
+the body it is: its bearings and these ties' vertical anchors go down together
+(:func:`solver.mapping.settlement_gaps`), so the settled wall drags the fill
+behind it and the rail has no step at the girder end. An open boundary there would leave the
 soil corner behind the abutment as soft as a free edge, a stiffness step the
 track does not have. ``r`` is the distance from the source to the boundary;
 assumption: the source is the track load on the surface, so ``r`` is the

@@ -120,11 +120,22 @@ def _soil_profile(points: list[list[float]] | None) -> tuple[NDArray, NDArray]:
     return p[:, 0], 1e-3 * p[:, 1]
 
 
+def abutment_wall_vertical(model: LineModel) -> NDArray[np.int64]:
+    """Indices of the vertical ties between the fill and the abutment's back wall."""
+    p = model.pieces
+    wall = np.flatnonzero(p.of_kind("abutment_wall"))
+    dof = sp.csr_array(p.G[wall]).indices  # one DOF per tie: a soil node's x or z
+    return wall[(dof - model.meshes.soil.first_dof) % 2 == 1]
+
+
 def settlement_gaps(model: LineModel, settlement: SettlementSpec) -> NDArray[np.float64]:
     """Imposed gap of every piece for a settlement (SPEC §2.2 kinds), (n_pieces,), m.
 
-    ``pier``: bearings of that pier; ``bending``/``profile``: base plate on the soil
-    surface and on the subgrade-side bed (constant beyond the last point).
+    ``pier``: bearings of that pier; the abutment (pier N+1) settles as the rigid body it
+    is modelled as (boundary.py), so its back wall moves down with its bearings and drags
+    the fill tied to it; ``bending``/``profile``: base plate on the soil surface and on the
+    subgrade-side bed (constant beyond the last point); a profile's last pier value moves
+    the abutment (bearings and wall) likewise.
     """
     p, g = model.pieces, model.geometry
     gap = np.zeros(p.n)
@@ -137,13 +148,18 @@ def settlement_gaps(model: LineModel, settlement: SettlementSpec) -> NDArray[np.
         if not isinstance(k, int) or not 1 <= k <= g.n_spans + 1:
             raise InvalidModelError(f"settlement.pier: must be 1..{g.n_spans + 1}",
                                     field="settlement.pier")
-        gap[bearing & (p.pier == k)] = _mm(settlement.amplitude_mm, "settlement.amplitude_mm")
+        delta = _mm(settlement.amplitude_mm, "settlement.amplitude_mm")
+        gap[bearing & (p.pier == k)] = delta
+        if k == g.n_spans + 1:
+            gap[abutment_wall_vertical(model)] = delta
     elif settlement.kind == "bending":
         delta = _mm(settlement.amplitude_mm, "settlement.amplitude_mm")
         ramp = (p.x_m[on_soil] - g.abutment_x_m) / max(g.transition_length_m, 1e-12)
         gap[on_soil] = delta * np.clip(ramp, 0.0, 1.0)
     elif settlement.kind == "profile":
-        gap[bearing] = _pier_profile(settlement.piers_mm, g.n_spans + 1)[p.pier[bearing] - 1]
+        piers = _pier_profile(settlement.piers_mm, g.n_spans + 1)
+        gap[bearing] = piers[p.pier[bearing] - 1]
+        gap[abutment_wall_vertical(model)] = piers[-1]
         xs, ss = _soil_profile(settlement.soil_points)
         gap[on_soil] = np.interp(p.x_m[on_soil], xs, ss)
     else:

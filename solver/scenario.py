@@ -153,9 +153,8 @@ class ThresholdSearchSpec:
     base: Scenario = field(default_factory=Scenario)
     speeds_kmh: list[float] = field(default_factory=lambda: [250.0, 300.0, 350.0])  # seed Fig. 11
     transition_lengths_m: list[float] = field(default_factory=lambda: [20.0, 30.0, 40.0])  # seed
-    settlements: list[SettlementSpec] = field(
-        default_factory=lambda: [SettlementSpec(kind="pier", pier=6), SettlementSpec(kind="bending")]
-    )
+    settlements: list[SettlementSpec] = field(default_factory=lambda: [
+        SettlementSpec(kind="pier", pier=6), SettlementSpec(kind="bending")])
     standard: str = "TB10621-2014"
     limits: dict[str, Any] = field(default_factory=dict)
     tolerance_mm: float = 0.5  # SPEC 2.8

@@ -226,3 +226,40 @@ def test_layer_line_forces_are_reported_under_the_rail(bending):
     assert np.all(np.isfinite(q)) and np.all(np.isfinite(bending.ca_mortar_N_m))
     assert q.min() > -17.5e3  # a layer can unload only its self-weight share (about 16.5 kN/m)
     assert q.max() > 5e3  # and the load goes to where contact remains
+
+
+@pytest.fixture(scope="module")
+def abutment(model):
+    return solve_mapping(model, SettlementSpec(kind="pier", pier=6, amplitude_mm=10.0))
+
+
+def test_the_abutment_settles_as_a_body_its_back_wall_too(model):
+    from solver.mapping import abutment_wall_vertical
+
+    gap = settlement_gaps(model, SettlementSpec(kind="pier", pier=6, amplitude_mm=10.0))
+    p = model.pieces
+    wall = p.of_kind("abutment_wall")
+    vertical = abutment_wall_vertical(model)
+    assert vertical.size == wall.sum() // 2 == model.meshes.soil.shape[0] + 1  # one per node
+    assert np.all(gap[vertical] == 0.01)  # the wall moves down with its bearings
+    assert np.count_nonzero(gap[wall]) == vertical.size  # no horizontal movement
+    assert np.all(gap[p.of_kind("bearing") & (p.pier == 6)] == 0.01)
+    assert not gap[p.of_kind("bearing") & (p.pier != 6)].any()
+    inner = settlement_gaps(model, SettlementSpec(kind="pier", pier=5, amplitude_mm=10.0))
+    assert not inner[wall].any()  # a pier on the bridge does not move the abutment
+
+
+def test_the_rail_follows_a_settled_abutment_without_a_step(model, abutment):
+    g = model.geometry
+    x, rail = abutment.rail_x_m, abutment.rail_m
+    at = np.argmin(np.abs(x - g.abutment_x_m))
+    assert rail[at] == pytest.approx(0.01, rel=0.02)  # the girder end and the wall together
+    slope = np.abs(np.diff(rail) / np.diff(x))
+    assert slope.max() < 1.2e-3  # 1.04 mm/m: the fill drags it down over metres, no step
+    beyond = x > g.transition_end_x_m + 10.0
+    assert np.abs(rail[beyond]).max() < 0.05 * 0.01  # the subgrade far behind stays put
+
+
+def test_profile_with_the_abutment_reproduces_its_pier_settlement(model, abutment):
+    r = solve_mapping(model, SettlementSpec(kind="profile", piers_mm=[0, 0, 0, 0, 0, 10]))
+    assert np.allclose(r.rail_m, abutment.rail_m, rtol=0, atol=1e-10)
