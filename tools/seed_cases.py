@@ -35,11 +35,11 @@ def bending(amplitude_mm: float, speed_kmh: float, length_m: float, **extra: Any
 
 
 def abutment_with_fill(amplitude_mm: float) -> dict[str, Any]:
-    """Pier 6 (the abutment) settled by ``amplitude_mm`` together with the fill behind it.
+    """Pier 6 (the abutment) settled by ``amplitude_mm`` and the fill's surface with it.
 
-    Assumption for the sensitivity study: the fill's surface follows the abutment at its
-    back wall and tapers linearly to 0 at the end of the 20 m transition, so the rail has no
-    step at the abutment (a ``pier`` settlement moves the bearings only, SPEC 2.2).
+    Assumption for the sensitivity study: besides the abutment (bearings and back wall,
+    as a ``pier`` settlement moves it), the fill's own surface settles by the same amount at
+    the back wall and tapers linearly to 0 at the end of the 20 m transition.
     """
     settlement = {"kind": "profile", "piers_mm": [0, 0, 0, 0, 0, amplitude_mm],
                   "soil_points": [[160.0, amplitude_mm], [180.0, 0.0]]}
@@ -75,7 +75,7 @@ SCENARIOS: dict[str, dict[str, Any]] = {
     # REFERENCE section 2: literature fastener stiffness (4-6e7 N/m) instead of the seed's 3.7e8
     "seed_fastener_6e7_pier6_20mm_350kmh": pier6(
         20, line={"track": {"fastener_stiffness_N_m": 6.0e7}}),
-    # the step at the abutment: pier 6 alone (bearings) vs the abutment with its fill
+    # pier 6 is the abutment: as a body (its back wall drags the fill) vs the fill surface too
     "seed_pier6_10mm_350kmh": pier6(10),
     "seed_pier6_28mm_350kmh": pier6(28),
     "abutment_with_fill_10mm_350kmh": abutment_with_fill(10),

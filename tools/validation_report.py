@@ -331,10 +331,9 @@ def section_thresholds(run: Runner, fig: Figures, full: bool) -> list[str]:
     else:
         lines += ["", *threshold_trends(out["rows"], out["max_amplitude_mm"],
                                         out["tolerance_mm"]), "",
-                  "Where the pier-6 thresholds do not follow the transition length: that "
-                  "settlement moves the abutment's bearings, and the step it leaves in the rail "
-                  "at the girder end (section 6c), not the graded fill behind the abutment, "
-                  "sets the response."]
+                  "The transition length is the length of the graded fill behind the "
+                  "abutment (and, for bending, of the settled ramp); a pier-6 settlement acts "
+                  "at the abutment itself (section 6c)."]
     series = []
     for kind in ("pier", "bending"):
         for length in sorted({r["transition_length_m"] for r in out["rows"]}):
@@ -397,16 +396,16 @@ def abutment_search(run: Runner) -> dict[str, Any]:
 
 
 def section_abutment(run: Runner, full: bool) -> list[str]:
-    """Pier 6 moving its bearings only (a step at the abutment) vs with the fill behind it."""
+    """Pier 6, the abutment, settling as a body; and with the fill's surface settling too."""
     keys = ["wheel_load_reduction_rate_max", "wheel_rail_force_max_kN", "wheel_rail_force_min_kN",
             "carbody_acc_max_ms2"]
     rows, steep = [], {}
     for mm in (10, 28):
-        alone = run.scenario(f"seed_pier6_{mm}mm_350kmh")
+        body = run.scenario(f"seed_pier6_{mm}mm_350kmh")
         fill = run.scenario(f"abutment_with_fill_{mm}mm_350kmh")
         for k in keys:
-            rows.append([f"{mm} mm", k, alone["summary"][k], fill["summary"][k]])
-        for name, res in (("bearings only", alone), ("with its fill", fill)):
+            rows.append([f"{mm} mm", k, body["summary"][k], fill["summary"][k]])
+        for name, res in (("abutment", body), ("with the fill surface", fill)):
             prof = res["settlement_profile"]
             x, z = np.asarray(prof["x_m"], float), np.asarray(prof["rail_mm"], float)
             steep[(mm, name)] = float(np.max(np.abs(np.diff(z) / np.diff(x))))
@@ -414,26 +413,26 @@ def section_abutment(run: Runner, full: bool) -> list[str]:
     pier = next(r for r in search["rows"] if r["kind"] == "pier" and r["speed_kmh"] == 350
                 and r["transition_length_m"] == 20)
     fill = abutment_search(run)
-    lines = ["## 6c. Pier 6 is the abutment: a step in the rail, or the fill going with it", "",
-             "A `pier` settlement moves that pier's bearings (SPEC §2.2). Pier 6 is the "
-             "abutment: its bearings drop, the fill behind its back wall does not, so the rail "
-             "must come back from the settled girder end to the fill within a few metres. If "
-             "the abutment settles as a body and takes the fill behind it along (a `profile` "
-             "settlement: bearings of pier 6 and the fill surface at the back wall by δ, the "
-             "fill tapering to 0 over the 20 m transition; an assumption for this comparison), "
-             "the step becomes a slope. No irregularity, 350 km/h.", "",
-             *table(["δ", "index", "bearings only", "with its fill"], rows), "",
-             "Steepest rail slope of the settlement profile, mm/m: "
-             + "; ".join(f"{mm} mm {name} {v:.2f}" for (mm, name), v in steep.items()), "",
-             *table(["model", "threshold, mm", "governing", "runs"],
-                    [["bearings only (`pier`)", pier["threshold_mm"], pier["governing"],
-                      pier["n_evaluations"]],
-                     ["abutment with its fill (`profile`)", fill["threshold_mm"],
-                      fill["governing"], fill["n_evaluations"]]]), "",
-             "Seed: 28 mm at 350 km/h. The seed does not say whether its pier-6 settlement "
-             "carries the fill; the threshold depends on it far more than on any parameter "
-             "we varied.", ""]
-    return lines
+    return ["## 6c. Pier 6 is the abutment", "",
+            "Pier 6 is the abutment, a rigid body tied to the fill behind it (docs/model.md): "
+            "its settlement moves its bearings and its back wall together, and the wall drags "
+            "the fill, so the rail comes back to the unsettled subgrade over metres instead of "
+            "in a step at the girder end. Moving the bearings alone (the model before "
+            "2026-12-14) left that step, and with it a threshold of 9.3 mm at 350 km/h governed "
+            "by the wheel unloading, a third of the seed's. The second column adds the fill's "
+            "own surface settling with the abutment and tapering to 0 over the 20 m transition "
+            "(a `profile` settlement; an assumption for this comparison). No irregularity, "
+            "350 km/h.", "",
+            *table(["δ", "index", "abutment (`pier` 6)", "with the fill surface (`profile`)"],
+                   rows), "",
+            "Steepest rail slope of the settlement profile, mm/m: "
+            + "; ".join(f"{mm} mm {name} {v:.2f}" for (mm, name), v in steep.items()), "",
+            *table(["model", "threshold, mm", "governing", "runs"],
+                   [["abutment (`pier` 6)", pier["threshold_mm"], pier["governing"],
+                     pier["n_evaluations"]],
+                    ["with the fill surface (`profile`)", fill["threshold_mm"],
+                     fill["governing"], fill["n_evaluations"]]]), "",
+            "Seed: 28 mm at 350 km/h.", ""]
 
 
 def hanging_track(name: str, body: dict[str, Any], solver_overrides: dict[str, Any] | None,
@@ -486,10 +485,10 @@ def section_hanging(run: Runner) -> list[str]:
 
 DIFFERENCES = """## 7. Why our numbers differ from the seed's
 
-- **Pier 6 is the abutment.** A `pier` settlement moves bearings only (SPEC §2.2), which
-  leaves a step in the rail where the settled girder meets the unmoved fill; that step, not
-  any track parameter, sets our low pier-6 threshold. With the fill settling along with the
-  abutment the threshold at 350 km/h comes out close to the seed's 28 mm (section 6c).
+- **Pier 6 is the abutment.** How its settlement treats the fill behind it sets the pier-6
+  threshold more than any track parameter: moving the bearings alone leaves a step in the
+  rail at the girder end (9.3 mm at 350 km/h); the abutment settling as a body, its back wall
+  dragging the fill, gives the default model's value beside the seed's 28 mm (section 6c).
 
 - **Vehicle.** The seed takes its train parameters from its Ref. [31] without listing them; we
   use the CRH2-class set of REFERENCE §1 (static wheel load 61.7 kN).
@@ -528,9 +527,9 @@ def section_summary(run: Runner, full: bool) -> list[str]:
     rows = [
         ["peak rail displacement, undisturbed, 350 km/h", "1.3 mm",
          f"{und['rail_displacement_max_mm']:.2f} mm"],
-        ["pier 6 threshold at 350 km/h (20 m transition), bearings only (`pier`)", "28 mm",
+        ["pier 6 threshold at 350 km/h (20 m transition)", "28 mm",
          f"{pier350['threshold_mm']:.2f} mm ({pier350['governing']})"],
-        ["the same with the fill settling along with the abutment (section 6c)", "28 mm",
+        ["the same with the fill's surface settling too (section 6c)", "28 mm",
          f"{fill['threshold_mm']:.2f} mm ({fill['governing']})"],
         ["wheel-load peak, pier 6 15 → 25 mm", "+5 to +10 %",
          pct(p25["wheel_rail_force_max_kN"], p15["wheel_rail_force_max_kN"])],
