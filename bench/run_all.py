@@ -46,7 +46,11 @@ from solver.integrate import (  # noqa: E402
 from solver.irregularity import build_irregularity  # noqa: E402
 from solver.scenario import IrregularitySpec, scenario_from_dict  # noqa: E402
 from solver.simulate import prepare_run, run_input, simulate  # noqa: E402
-from solver.threshold import coarse_amplitudes, plan_units, run_threshold_search  # noqa: E402,E501
+from solver.threshold import (  # noqa: E402
+    coarse_amplitudes,
+    plan_units,
+    run_threshold_search,
+)
 
 RESULTS = Path(__file__).with_name("RESULTS.md")
 MAP_RESULT = Path(__file__).with_name("threshold_map.json")  # the last whole-map measurement

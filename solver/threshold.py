@@ -130,11 +130,6 @@ def coarse_amplitudes(step_mm: float, max_mm: float) -> list[float]:
     return points
 
 
-def bisection_steps(width_mm: float, tolerance_mm: float) -> int:
-    """Bisections that shrink a bracket of ``width_mm`` to at most ``tolerance_mm``."""
-    return max(0, math.ceil(math.log2(width_mm / tolerance_mm) - 1e-12))
-
-
 def trisection_rounds(width_mm: float, tolerance_mm: float) -> int:
     """Rounds of two trisection points that shrink ``width_mm`` to at most ``tolerance_mm``."""
     return max(0, math.ceil(math.log(width_mm / tolerance_mm) / math.log(3.0) - 1e-12))
