@@ -556,27 +556,24 @@ class RunInput:
 
 
 class StepBase:
-    """Newmark bookkeeping shared by the fast, the batched and the reference integrator.
+    """Newmark bookkeeping of the reference integrator, one run in u, v, a (the fast path
+    keeps :class:`NewmarkCombos` instead).
 
     The effective load ``f + M (a0 u + a2 v + a3 a) + C (a1 u + a4 v + a5 a)``
-    is one sparse product of ``[M C]`` with a stacked work array. States are
-    (n,) for one run or (n, R) column-major for R runs of the same system;
-    work arrays are allocated once.
+    is one sparse product of ``[M C]`` with a stacked work array allocated once.
     """
 
-    def __init__(self, run: RunInput, n_runs: int | None = None) -> None:
+    def __init__(self, run: RunInput) -> None:
         self.run = run
         self.a = run.scheme.coefficients(run.dt_s)
         self.n, self.f = run.system.n_dof, run.system.f_N
         self.MC = sp.csr_array(sp.hstack([run.system.M, run.system.C], format="csr"))
-        shape = (2 * self.n,) if n_runs is None else (2 * self.n, n_runs)
-        self.work = np.zeros(shape, order="F")
-        self.tmp = np.zeros((self.n, *shape[1:]), order="F")
-        self.tmp2 = np.zeros_like(self.tmp, order="F")
+        self.work = np.zeros(2 * self.n)
+        self.tmp = np.zeros(self.n)
+        self.tmp2 = np.zeros(self.n)
 
-    def rhs(self, u: NDArray, v: NDArray, acc: NDArray, step: int,
-            forces: list[MovingForces | None] | None = None) -> NDArray:
-        """Effective load (n,) or (n, R); ``forces`` per run (default: the run's own)."""
+    def rhs(self, u: NDArray, v: NDArray, acc: NDArray, step: int) -> NDArray:
+        """Effective load (n,), the run's moving forces included."""
         a, n, w, tmp = self.a, self.n, self.work, self.tmp
         for k, (cu, cv, ca) in enumerate(((a[0], a[2], a[3]), (a[1], a[4], a[5]))):
             part = w[k * n:(k + 1) * n]
@@ -584,13 +581,10 @@ class StepBase:
             part += np.multiply(v, cv, out=tmp)
             if ca != 0.0:  # a5 = 0 for average acceleration
                 part += np.multiply(acc, ca, out=tmp)
-        r = np.asfortranarray(self.MC @ w)
-        r += self.f if r.ndim == 1 else self.f[:, None]
-        if forces is None:
-            forces = [self.run.forces]
-        for j, f in enumerate(forces):
-            if f is not None:
-                f.add_to(step, r if r.ndim == 1 else r[:, j])
+        r = self.MC @ w
+        r += self.f
+        if self.run.forces is not None:
+            self.run.forces.add_to(step, r)
         return r
 
     def advance(self, u_new: NDArray, u: NDArray, v: NDArray, acc: NDArray) -> None:
@@ -656,6 +650,7 @@ class NewmarkCombos:
         self.c1 = a[0] + a[2] * a[1] + a[3] * a[0]
         self.c2 = a[1] + a[4] * a[1] + a[5] * a[0]
         self.tmp = np.zeros((n, n_runs))
+        self.tmp2 = np.zeros((n, n_runs))
 
     def load(self, u: NDArray, v: NDArray, acc: NDArray) -> None:
         """Start from displacement, velocity and acceleration (n, R)."""
@@ -677,12 +672,12 @@ class NewmarkCombos:
 
     def advance(self, u_new: NDArray) -> None:
         """w1, w2 of the new time level, in place."""
-        a, tmp, w1, w2 = self.a, self.tmp, self.w1, self.w2
+        a, tmp, tmp2, w1, w2 = self.a, self.tmp, self.tmp2, self.w1, self.w2
         np.multiply(w2, a[2], out=tmp)  # a2 w2 (old w2, needed by w1')
         w2 *= -a[4]
         if a[5] != 0.0:  # a5 = 0 for average acceleration
-            w2 -= a[5] * w1
-        w2 += self.c2 * u_new
+            w2 -= np.multiply(w1, a[5], out=tmp2)
+        w2 += np.multiply(u_new, self.c2, out=tmp2)
         w1 *= -a[3]
         w1 -= tmp
         np.multiply(u_new, self.c1, out=tmp)
