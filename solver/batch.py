@@ -29,6 +29,7 @@ from typing import Any
 from solver.assembly import build_line_model
 from solver.integrate import Factor, integrate_batch
 from solver.mapping import MappingResult, solve_mapping
+from solver.safety import RunSignals
 from solver.scenario import Scenario, to_dict
 from solver.simulate import (
     RunSetup,
@@ -40,6 +41,7 @@ from solver.simulate import (
     plan_run,
     run_active_set,
     run_input,
+    run_signals,
     scenario_profile,
 )
 from solver.vehicle import build_train, resolve_vehicle
@@ -106,7 +108,14 @@ def simulate_batch(scenarios: list[Scenario], method: str = "auto") -> list[dict
     (``meta.wall_s`` is the group's wall time shared out; ``meta.batch`` the group size).
     A diverging or non-converging run raises for its whole group.
     """
-    results: list[dict[str, Any] | None] = [None] * len(scenarios)
+    return [doc for doc, _ in simulate_batch_signals(scenarios, method)]
+
+
+def simulate_batch_signals(scenarios: list[Scenario], method: str = "auto"
+                           ) -> list[tuple[dict[str, Any], RunSignals]]:
+    """:func:`simulate_batch` with each run's :class:`solver.safety.RunSignals` (what its
+    verdict was computed from) beside its result; the threshold search predicts from them."""
+    results: list[tuple[dict[str, Any], RunSignals] | None] = [None] * len(scenarios)
     for group in plan_groups(scenarios):
         started = time.perf_counter()
         setup0, first = group.setups[0], scenarios[group.indices[0]]
@@ -122,5 +131,5 @@ def simulate_batch(scenarios: list[Scenario], method: str = "auto") -> list[dict
             dyn = dynamic_result(s.model, s.geometry, hist, field_every(scenarios[i]))
             doc = answer(scenarios[i], s, dyn, wall)
             doc["meta"]["batch"] = len(runs)
-            results[i] = doc
+            results[i] = (doc, run_signals(dyn, s.geometry.speed_ms))
     return [r for r in results if r is not None]

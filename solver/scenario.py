@@ -160,6 +160,9 @@ class ThresholdSearchSpec:
     tolerance_mm: float = 0.5  # SPEC 2.8
     max_amplitude_mm: float = 80.0  # SPEC 3.1
     n_realizations: int = 1
+    # "predict": 0 mm and the bound, then pairs around the crossing predicted from the runs'
+    # own signals; "scan": the coarse scan every 10 mm, then pairs (solver/threshold.py)
+    strategy: str = "predict"
 
 
 def _build(cls: type, data: Any, path: str) -> Any:

@@ -4,33 +4,59 @@ The threshold δ* of one case (settlement kind and pier, speed, transition
 length, irregularity draw) is the largest settlement amplitude such that every
 selected limit holds for **all** δ ≤ δ*. Each evaluation is a full coupled run,
 so the search is built to need few of them and to evaluate them in rounds that
-can be stepped together (:func:`solver.batch.simulate_batch`):
+can be stepped together (:func:`solver.batch.simulate_batch`). Two strategies:
 
-1. **Coarse scan** from ``coarse_step_mm`` upward, in chunks of
-   :data:`COARSE_CHUNK` points evaluated together, stopping after the chunk that
-   holds the first failing point. Every point of that chunk is run, so a response
-   that is safe again right after failing is seen and flagged. When nothing fails
-   up to ``max_amplitude_mm`` the threshold lies above the bound (reported as
-   ``None``, with a warning).
-2. **Refinement** of the bracket [lo safe, hi unsafe] in rounds of two points
-   evaluated together. Linear interpolation of the run's margin
-   (:attr:`Evaluation.margin`, the smallest relative margin over the enforced
-   limits) between the bracket's ends gives the crossing δc; the pair is
-   δc ± tolerance/2, clipped at least tolerance/4 inside the bracket, so an
-   interpolation good to tolerance/2 ends the search in one round. Where an end's
-   margin is unknown (lo = 0 mm, which is not run; a failed run) the two
-   trisection points are used instead, and a round that does not at least halve
-   the bracket makes the next round a trisection, so the number of rounds is
-   bounded like bisection's (two rounds shrink the bracket at least threefold).
-   The new bracket is the smallest unsafe point evaluated and the largest safe
-   point below it; the search stops when hi - lo ≤ ``tolerance_mm``.
-3. When no safe amplitude was found (lo = 0 mm) 0 mm itself is run to say whether
-   the unsettled line already fails.
+``predict`` (the default)
+    1. **Anchors**: 0 mm and ``max_amplitude_mm`` in one round. 0 mm unsafe: the
+       unsettled line already fails (threshold 0 mm, with a warning); the bound safe:
+       the threshold lies above it (``None``, with a warning).
+    2. **Forecast pairs**: the structure is linear and the settlement enters as a rail
+       profile proportional to its amplitude, so each run's wheel-rail forces and
+       car-body acceleration are nearly linear in the amplitude. The runs nearest the
+       last forecast (0 mm and the bound at first) are combined sample by sample into
+       the signals at any amplitude and assessed with the standard's own rules
+       (:func:`forecast`); the first amplitude where that forecast's margin
+       turns negative (:func:`forecast_crossing`) is the forecast crossing δc, and the
+       pair δc ± tolerance/2 (kept tolerance/4 inside the bracket) is run. When the
+       forecast is good to tolerance/2 this ends the search: four runs in two rounds,
+       the 0 mm run shared by the unit's searches. Otherwise the next forecast combines
+       the :data:`FORECAST_NODES` runs nearest the crossing (the pair just made and an
+       anchor: a parabola through three runs' signals). After
+       :data:`FORECAST_ROUNDS` forecasts, or without runs' signals (a simulator that
+       only gives verdicts), the scalar pairs of ``scan`` step 2 take over, so the
+       number of rounds stays bounded like bisection's.
 
-The reported threshold is the bracket's safe end (at most ``tolerance_mm`` below
-the true first crossing). Every evaluated point is kept, and a point safe again
-above the first failure is reported as a non-monotonic response. A run that
-diverges or does not converge counts as unsafe, with a warning.
+    For the car-body acceleration (a linear filter of a signal linear in δ) the peak
+    max_t |a0(t) + δ a1(t)| is convex in δ, so a limit that holds at 0 mm and at the
+    bracket's safe end holds in between; the Hertz contact makes the wheel forces only
+    nearly linear, and every reported point is a real run.
+
+``scan``
+    1. **Coarse scan** from ``coarse_step_mm`` upward, in chunks of
+       :data:`COARSE_CHUNK` points evaluated together, stopping after the chunk that
+       holds the first failing point. Every point of that chunk is run, so a response
+       that is safe again right after failing is seen and flagged. When nothing fails
+       up to ``max_amplitude_mm`` the threshold lies above the bound (reported as
+       ``None``, with a warning).
+    2. **Refinement** of the bracket [lo safe, hi unsafe] in rounds of two points
+       evaluated together. Linear interpolation of the run's margin
+       (:attr:`Evaluation.margin`, the smallest relative margin over the enforced
+       limits) between the bracket's ends gives the crossing δc; the pair is
+       δc ± tolerance/2, clipped at least tolerance/4 inside the bracket, so an
+       interpolation good to tolerance/2 ends the search in one round. Where an end's
+       margin is unknown (lo = 0 mm, which is not run; a failed run) the two
+       trisection points are used instead, and a round that does not at least halve
+       the bracket makes the next round a trisection, so the number of rounds is
+       bounded like bisection's (two rounds shrink the bracket at least threefold).
+    3. When no safe amplitude was found (lo = 0 mm) 0 mm itself is run to say whether
+       the unsettled line already fails.
+
+In both, the new bracket is the smallest unsafe point evaluated and the largest safe
+point below it; the search stops when hi - lo ≤ ``tolerance_mm``. The reported
+threshold is the bracket's safe end (at most ``tolerance_mm`` below the true first
+crossing). Every evaluated point is kept, and a point safe again above the first
+failure is reported as a non-monotonic response. A run that diverges or does not
+converge counts as unsafe, with a warning.
 
 :class:`ThresholdSearch` is the search as a resumable state machine (it says
 which amplitudes it wants next and takes their evaluations); :func:`run_searches`
@@ -52,6 +78,7 @@ service can fan units out to many workers.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from collections import Counter
 from collections.abc import Callable
@@ -61,7 +88,7 @@ from typing import Any
 import numpy as np
 
 from solver.errors import ConvergenceError, DivergenceError, InvalidModelError
-from solver.safety import INDEX_OF_LIMIT, resolve_standard
+from solver.safety import INDEX_OF_LIMIT, RunSignals, assess, resolve_standard
 from solver.scenario import (
     Scenario,
     SettlementSpec,
@@ -76,6 +103,12 @@ COARSE_STEP_MM = 10.0  # assumption: coarse points every 10 mm, 8 of them to the
 # alone (bench/RESULTS.md), so a round of 4 costs about two single runs, and a first failure
 # below 40 mm (the seed's thresholds: tens of mm) then takes one round of 4 instead of 8 runs.
 COARSE_CHUNK = 4
+STRATEGIES = ("predict", "scan")
+# Forecast rounds before the scalar pairs take over (bounded like bisection). Forecasts from
+# runs' signals land within the tolerance at the first try on the seed's cases (bench/RESULTS.md).
+FORECAST_ROUNDS = 3
+FORECAST_NODES = 3  # runs a forecast combines: a parabola once three runs are there
+FORECAST_GRID = 32  # steps of the forecast scan over the bracket (one assessment each)
 LOW_PERCENTILE = 5.0  # SPEC 2.8 "a low percentile": the 5th, reported as threshold_p05_mm
 Progress = Callable[[float], None]
 RunFailure = DivergenceError | ConvergenceError  # a run that counts as unsafe, with a warning
@@ -89,12 +122,61 @@ class Evaluation:
     governing : the index with the smallest relative margin (the failing one if unsafe).
     margin : that smallest relative margin, (limit - value) / limit over the enforced
         limits (negative when unsafe); None when unknown (a failed run, no limit enforced).
+    response : the run's signals (:class:`RunResponse`) when the simulator kept them; the
+        ``predict`` strategy forecasts other amplitudes from two of them.
     """
 
     safe: bool
     indices: dict[str, float | None] = field(default_factory=dict)
     governing: str | None = None
     margin: float | None = None
+    response: RunResponse | None = field(default=None, compare=False, repr=False)
+
+
+@dataclass(frozen=True, slots=True)
+class RunResponse:
+    """What a run's verdict was computed from: its signals and the limits it was held to.
+
+    The structure is linear and the settlement enters as a rail profile proportional to
+    its amplitude, so a run's wheel-rail forces and car-body acceleration are close to
+    linear in the amplitude (the Hertz springs and loss of contact are the exceptions).
+    :func:`forecast` estimates the verdict at another amplitude by interpolating (or
+    extrapolating) runs' signals sample by sample and assessing the result with the same
+    rules: filters, windows and peaks act on the forecast signal, so a peak that moves to
+    another instant as the settlement grows is followed, which a straight line through the
+    runs' scalar margins cannot do.
+    """
+
+    signals: RunSignals
+    limits: dict[str, Any] = field(default_factory=dict)
+
+
+def forecast(nodes: list[tuple[float, RunResponse]], target_mm: float) -> Evaluation:
+    """Forecast :class:`Evaluation` at ``target_mm`` from runs at distinct amplitudes.
+
+    The signals are combined with the Lagrange weights of the nodes' amplitudes (two
+    nodes: the straight line; three: the parabola, exact for a response quadratic in the
+    amplitude); forces below zero (loss of contact) are set to 0; peak displacements are
+    combined the same way. The first node's limits and time grid are used.
+    """
+    amps = [a for a, _ in nodes]
+    weights = [math.prod((target_mm - amps[j]) / (amps[i] - amps[j])
+                         for j in range(len(amps)) if j != i) for i in range(len(amps))]
+    sigs = [r.signals for _, r in nodes]
+
+    def mix(name: str) -> Any:
+        values = [getattr(sg, name) for sg in sigs]
+        if any(v is None for v in values):
+            return None
+        return sum(w * v for w, v in zip(weights, values, strict=True))
+
+    signals = replace(
+        sigs[0], wheel_rail_force_N=np.maximum(mix("wheel_rail_force_N"), 0.0),
+        carbody_acc_ms2=mix("carbody_acc_ms2"),
+        rail_displacement_max_m=mix("rail_displacement_max_m"),
+        girder_displacement_max_m=mix("girder_displacement_max_m"),
+        soil_displacement_max_m=mix("soil_displacement_max_m"))
+    return evaluation_from_summary(assess(signals, overrides=nodes[0][1].limits)["summary"])
 
 
 @dataclass(frozen=True, slots=True)
@@ -146,7 +228,7 @@ _SLACK = 1e-9  # relative: a bracket of tolerance_mm after rounding counts as wi
 
 
 class ThresholdSearch:
-    """One threshold search as a resumable state machine (strategy: module docstring).
+    """One threshold search as a resumable state machine (strategies: module docstring).
 
     :meth:`pending` gives the amplitudes (mm) it wants evaluated next (empty when done);
     :meth:`give` takes their evaluations, in that order (a ``DivergenceError`` or
@@ -155,21 +237,29 @@ class ThresholdSearch:
     """
 
     def __init__(self, *, tolerance_mm: float = 0.5, max_amplitude_mm: float = 80.0,
-                 coarse_step_mm: float = COARSE_STEP_MM) -> None:
+                 coarse_step_mm: float = COARSE_STEP_MM, strategy: str = "predict") -> None:
         _check_search(tolerance_mm, max_amplitude_mm, coarse_step_mm)
+        if strategy not in STRATEGIES:
+            raise InvalidModelError(f"strategy must be one of {', '.join(STRATEGIES)}",
+                                    field="strategy")
         self.tolerance_mm, self.max_amplitude_mm = tolerance_mm, max_amplitude_mm
-        self.coarse_step_mm = coarse_step_mm
+        self.coarse_step_mm, self.strategy = coarse_step_mm, strategy
         self.points: list[dict[str, Any]] = []
         self.warnings: list[str] = []
         self.rounds = 0
+        self._responses: dict[float, RunResponse] = {}
         self._coarse = coarse_amplitudes(coarse_step_mm, max_amplitude_mm)
-        self._phase = "coarse"  # then "refine", "zero" (0 mm run), "done"
         self._chunk = 0
-        self._pending = self._coarse[:COARSE_CHUNK]
+        if strategy == "predict":  # then "refine", "done"
+            self._phase, self._pending = "anchors", [0.0, float(max_amplitude_mm)]
+        else:  # "coarse", then "refine", "zero" (0 mm run), "done"
+            self._phase, self._pending = "coarse", self._coarse[:COARSE_CHUNK]
         self._bracket: tuple[float, float] | None = None
         self._trisect = False
         self._governing: str | None = None
         self._reported = 0.0
+        self._forecast: float | None = None  # the last forecast crossing, mm
+        self._forecast_rounds = 0
 
     @property
     def done(self) -> bool:
@@ -187,7 +277,9 @@ class ThresholdSearch:
             self._record(amplitude, result)
         self.rounds += 1
         self._pending = []
-        if self._phase == "coarse":
+        if self._phase == "anchors":
+            self._after_anchors()
+        elif self._phase == "coarse":
             self._after_coarse()
         elif self._phase == "refine":
             self._after_refine()
@@ -227,12 +319,35 @@ class ThresholdSearch:
             self.warnings.append(f"run at {amplitude_mm:g} mm failed ({result.code}: "
                                  f"{result.message}); counted as unsafe")
             result = Evaluation(safe=False, governing=f"error:{result.code}")
+        if result.response is not None:
+            self._responses[float(amplitude_mm)] = result.response
         self.points.append({"amplitude_mm": float(amplitude_mm), "indices": dict(result.indices),
                             "safe": bool(result.safe), "governing": result.governing,
                             "margin": result.margin, "order": len(self.points) + 1})
 
     def _at(self, amplitude_mm: float) -> dict[str, Any] | None:
         return next((p for p in self.points if p["amplitude_mm"] == amplitude_mm), None)
+
+    def _none_below_bound(self) -> None:
+        self.warnings.append(f"no limit exceeded up to max_amplitude_mm = "
+                             f"{self.max_amplitude_mm:g} mm: the threshold lies above this bound")
+        top = max(self.points, key=lambda p: p["amplitude_mm"])
+        self._governing = top["governing"]
+        self._phase = "done"
+
+    def _after_anchors(self) -> None:
+        zero, bound = self._at(0.0), self._at(float(self.max_amplitude_mm))
+        assert zero is not None and bound is not None
+        if not zero["safe"]:
+            self._bracket, self._governing = (0.0, float(self.max_amplitude_mm)), zero["governing"]
+            self.warnings.append(f"limits exceeded without any settlement (0 mm, governed by "
+                                 f"{zero['governing']}): the unsettled line fails; threshold 0 mm")
+            self._phase = "done"
+        elif bound["safe"]:
+            self._none_below_bound()
+        else:
+            self._phase = "refine"
+            self._next_bracket()
 
     def _after_coarse(self) -> None:
         if any(not p["safe"] for p in self.points):
@@ -242,11 +357,7 @@ class ThresholdSearch:
         self._chunk += 1
         self._pending = self._coarse[COARSE_CHUNK * self._chunk:COARSE_CHUNK * (self._chunk + 1)]
         if not self._pending:
-            self.warnings.append(f"no limit exceeded up to max_amplitude_mm = "
-                                 f"{self.max_amplitude_mm:g} mm: the threshold lies above this "
-                                 "bound")
-            self._governing = self._at(self._coarse[-1])["governing"]  # type: ignore[index]
-            self._phase = "done"
+            self._none_below_bound()
 
     def _after_refine(self) -> None:
         assert self._bracket is not None
@@ -254,7 +365,8 @@ class ThresholdSearch:
 
     def _next_bracket(self, old_width: float | None = None) -> None:
         """New bracket from every point so far; the next pair, or the end of the refinement.
-        A refinement round that did not halve ``old_width`` makes the next one trisect."""
+        A refinement round that did not halve ``old_width`` makes the next scalar pair a
+        trisection."""
         hi = min(p["amplitude_mm"] for p in self.points if not p["safe"])
         lo = max((p["amplitude_mm"] for p in self.points if p["safe"] and p["amplitude_mm"] < hi),
                  default=0.0)
@@ -262,22 +374,49 @@ class ThresholdSearch:
         self._trisect = old_width is not None and hi - lo > 0.5 * old_width
         self._governing = self._at(hi)["governing"]  # type: ignore[index]
         if hi - lo > self.tolerance_mm * (1.0 + _SLACK):
-            self._pending = self._pair(lo, hi)
-        elif lo == 0.0:
+            forecast = None
+            if self.strategy == "predict" and self._forecast_rounds < FORECAST_ROUNDS:
+                forecast = self._forecast_pair(lo, hi)
+            self._pending = forecast or self._pair(lo, hi)
+        elif lo == 0.0 and self._at(0.0) is None:
             self._phase, self._pending = "zero", [0.0]
+        elif lo == 0.0:
+            self._after_zero()
         else:
             self._phase = "done"
 
     def _pair(self, lo: float, hi: float) -> list[float]:
-        width, tol = hi - lo, self.tolerance_mm
+        width = hi - lo
         low, high = self._at(lo), self._at(hi)
         m_lo = None if low is None else low["margin"]
         m_hi = None if high is None else high["margin"]
         if self._trisect or m_lo is None or m_hi is None or not m_lo >= 0.0 > m_hi:
             return [lo + width / 3.0, lo + 2.0 * width / 3.0]
         crossing = lo + width * m_lo / (m_lo - m_hi)
+        return self._around(crossing, lo, hi)
+
+    def _around(self, crossing: float, lo: float, hi: float) -> list[float]:
+        """crossing ± tolerance/2, kept at least tolerance/4 inside the bracket."""
+        tol = self.tolerance_mm
         return [max(crossing - 0.5 * tol, lo + 0.25 * tol),
                 min(crossing + 0.5 * tol, hi - 0.25 * tol)]
+
+    def _forecast_pair(self, lo: float, hi: float) -> list[float] | None:
+        """The pair around the crossing forecast from the (up to) :data:`FORECAST_NODES`
+        runs with signals nearest the last forecast (the bracket's middle at first); None
+        when fewer than two runs have signals or the forecast finds no crossing inside the
+        bracket."""
+        near = self._forecast if self._forecast is not None else 0.5 * (lo + hi)
+        kept = sorted(self._responses, key=lambda a: (abs(a - near), a))[:FORECAST_NODES]
+        if len(kept) < 2:
+            return None
+        nodes = [(a, self._responses[a]) for a in kept]
+        crossing = forecast_crossing(lambda d: forecast(nodes, d).margin, lo, hi,
+                                     self.tolerance_mm)
+        if crossing is None:
+            return None
+        self._forecast, self._forecast_rounds = crossing, self._forecast_rounds + 1
+        return self._around(crossing, lo, hi)
 
     def _after_zero(self) -> None:
         assert self._bracket is not None
@@ -292,17 +431,48 @@ class ThresholdSearch:
         self._phase = "done"
 
     def _expected(self) -> int:
-        """Evaluations done, pending and still expected (a guess that assumes the pending
-        coarse chunk fails, and trisection from there on)."""
+        """Evaluations done, pending and still expected (a guess: for ``scan``, that the
+        pending coarse chunk fails and trisection follows; for ``predict``, one more pair
+        once a forecast has missed)."""
         tol = self.tolerance_mm
-        if self._phase == "coarse":
+        if self._phase == "anchors":
+            rest = 2
+        elif self._phase == "coarse":
             rest = 2 * trisection_rounds(self.coarse_step_mm, tol)
+        elif self._phase == "refine" and self.strategy == "predict":
+            rest = 2 if self._forecast_rounds > 1 else 0
         elif self._phase == "refine":
             assert self._bracket is not None
             rest = 2 * trisection_rounds((self._bracket[1] - self._bracket[0]) / 3.0, tol)
         else:
             rest = 0
         return max(1, len(self.points) + len(self._pending) + rest)
+
+
+def forecast_crossing(margin: Callable[[float], float | None], lo: float, hi: float,
+                      tolerance_mm: float) -> float | None:
+    """First amplitude in (lo, hi] where a forecast ``margin`` turns negative, to
+    tolerance/50: a scan in at most :data:`FORECAST_GRID` steps of at least tolerance/2,
+    then bisection in the first failing step. None when the forecast stays safe up to
+    ``hi`` or cannot be made (a margin of None)."""
+    n = int(min(FORECAST_GRID, max(1, math.ceil(2.0 * (hi - lo) / tolerance_mm))))
+    prev = lo
+    for k in range(1, n + 1):
+        d = lo + (hi - lo) * k / n
+        m = margin(d)
+        if m is None:
+            return None
+        if m < 0.0:
+            left, right = prev, d
+            while right - left > tolerance_mm / 50.0:
+                mid = 0.5 * (left + right)
+                m_mid = margin(mid)
+                if m_mid is None:
+                    return None
+                left, right = (left, mid) if m_mid < 0.0 else (mid, right)
+            return 0.5 * (left + right)
+        prev = d
+    return None
 
 
 Request = tuple[int, float]  # (search index, amplitude in mm)
@@ -368,6 +538,7 @@ def search_threshold(
     max_amplitude_mm: float = 80.0, coarse_step_mm: float = COARSE_STEP_MM,
     progress: Progress | None = None,
     evaluate_many: Callable[[list[float]], list[Evaluation]] | None = None,
+    strategy: str = "predict",
 ) -> ThresholdOutcome:
     """Largest amplitude δ* (mm) such that ``evaluate(δ).safe`` for every δ ≤ δ*.
 
@@ -377,20 +548,21 @@ def search_threshold(
         ``ConvergenceError`` counts as unsafe, with a warning.
     tolerance_mm : final bracket width (SPEC 2.8 default 0.5 mm).
     max_amplitude_mm : upper bound of the search (SPEC 3.1 default 80 mm).
-    coarse_step_mm : spacing of the coarse scan.
+    coarse_step_mm : spacing of the coarse scan (strategy ``scan``).
     progress : called with the fraction of the expected evaluations done.
     evaluate_many : optional amplitudes -> evaluations, used for each round (runs that
         share a factor are stepped together, :func:`solver.batch.simulate_batch`); if it
         raises, the round is run one amplitude at a time.
+    strategy : ``predict`` or ``scan`` (module docstring).
 
     Returns
     -------
-    :class:`ThresholdOutcome`. Evaluations: the coarse chunks up to the one holding the
-    first failure, two per refinement round, plus 0 mm when no safe amplitude was found
-    (strategy: module docstring).
+    :class:`ThresholdOutcome`. Evaluations (``predict``): 0 mm and the bound, then two per
+    refinement round; (``scan``): the coarse chunks up to the one holding the first failure,
+    two per refinement round, plus 0 mm when no safe amplitude was found.
     """
     search = ThresholdSearch(tolerance_mm=tolerance_mm, max_amplitude_mm=max_amplitude_mm,
-                             coarse_step_mm=coarse_step_mm)
+                             coarse_step_mm=coarse_step_mm, strategy=strategy)
     many = None if evaluate_many is None else (
         lambda requests: evaluate_many([a for _, a in requests]))
     return run_searches([search], lambda _, a: evaluate(a), many, progress)[0]
@@ -408,6 +580,9 @@ def _row_keys(spec: ThresholdSearchSpec) -> list[dict[str, Any]]:
 
 def _check_spec(spec: ThresholdSearchSpec) -> None:
     _check_search(spec.tolerance_mm, spec.max_amplitude_mm, COARSE_STEP_MM)
+    if spec.strategy not in STRATEGIES:
+        raise InvalidModelError(f"strategy must be one of {', '.join(STRATEGIES)}",
+                                field="strategy")
     if not spec.settlements or not spec.speeds_kmh or not spec.transition_lengths_m:
         raise InvalidModelError("settlements, speeds_kmh and transition_lengths_m must be given")
     for i, s in enumerate(spec.settlements):
@@ -452,14 +627,15 @@ def plan_units(spec: ThresholdSearchSpec | dict[str, Any]) -> list[dict[str, Any
     settlement kind or pier, each with its realisations), so :func:`run_unit` steps them
     in lockstep, one batch a round: ``{"unit", "searches": [{"index", "row",
     "realization", "key": {kind, pier, speed_kmh, transition_length_m}, "scenario": {...},
-    "search": {tolerance_mm, max_amplitude_mm, coarse_step_mm}}, ...]}``. ``index`` numbers
-    the searches of the request (row × realisation, ``row * n_realizations + realization``);
+    "search": {tolerance_mm, max_amplitude_mm, coarse_step_mm, strategy}}, ...]}``.
+    ``index`` numbers the searches of the request (row × realisation,
+    ``row * n_realizations + realization``);
     the scenario's settlement amplitude is set by :func:`run_unit`.
     """
     spec = _as_spec(spec)
     _check_spec(spec)
     search = {"tolerance_mm": spec.tolerance_mm, "max_amplitude_mm": spec.max_amplitude_mm,
-              "coarse_step_mm": COARSE_STEP_MM}
+              "coarse_step_mm": COARSE_STEP_MM, "strategy": spec.strategy}
     units: dict[tuple[float, float], dict[str, Any]] = {}
     for row, key in enumerate(_row_keys(spec)):
         model = (key["speed_kmh"], key["transition_length_m"])
@@ -491,19 +667,22 @@ def run_unit(unit: dict[str, Any], progress: Progress | None = None, *,
              simulator: Callable[[Scenario], dict[str, Any]] | None = None) -> dict[str, Any]:
     """Run one unit's searches in lockstep (:func:`run_searches`).
 
-    With the default simulator each round is one :func:`solver.batch.simulate_batch` call
-    over every pending (search, amplitude) of the unit (its runs share the model, so they
-    share a factor; the verdicts are :func:`solver.simulate.simulate`'s own, as
-    tests/solver/test_batch.py checks); a failing batch is run again one scenario at a
-    time with ``simulate``. A given ``simulator`` (scenario -> SPEC 3.2 result) runs one
-    scenario at a time.
+    With the default simulator each round is one :func:`solver.batch.simulate_batch_signals`
+    call over every pending (search, amplitude) of the unit (its runs share the model, so
+    they share a factor; the verdicts are :func:`solver.simulate.simulate`'s own, as
+    tests/solver/test_batch.py checks), and each evaluation keeps its run's signals for the
+    ``predict`` strategy. Requests for 0 mm that differ only by settlement kind or pier are
+    one run (no settlement is no settlement), shared by those searches. A failing batch is
+    run again one scenario at a time. A given ``simulator`` (scenario -> SPEC 3.2 result)
+    runs one scenario at a time, without signals.
 
-    Returns ``{"unit", "results": [...]}``: for each of the unit's searches, in order, its
-    identity (``index``, ``row``, ``realization``, ``key``, ``seed``) and its
-    :class:`ThresholdOutcome` as a dict.
+    Returns ``{"unit", "results": [...], "runs"}``: for each of the unit's searches, in
+    order, its identity (``index``, ``row``, ``realization``, ``key``, ``seed``) and its
+    :class:`ThresholdOutcome` as a dict; ``runs``, the simulations the unit ran.
     """
     specs = unit["searches"]
     scenarios = [scenario_from_dict(s["scenario"]) for s in specs]
+    runs = 0
 
     def at(request: Request) -> Scenario:
         i, amplitude_mm = request
@@ -512,26 +691,45 @@ def run_unit(unit: dict[str, Any], progress: Progress | None = None, *,
 
     evaluate_many: Callable[[list[Request]], list[Evaluation]] | None = None
     if simulator is None:
-        from solver.batch import simulate_batch  # the dynamics, imported when used
-        from solver.simulate import simulate
+        from solver.batch import simulate_batch_signals  # the dynamics, imported when used
 
-        run_one: Callable[[Scenario], dict[str, Any]] = simulate
+        def run_batch(batch: list[Scenario]) -> list[Evaluation]:
+            nonlocal runs
+            runs += len(batch)
+            return [replace(evaluation_from_summary(doc["summary"]),
+                            response=None if signals is None else RunResponse(signals, sc.limits))
+                    for sc, (doc, signals) in zip(batch, simulate_batch_signals(batch),
+                                                  strict=True)]
 
         def evaluate_many(requests: list[Request]) -> list[Evaluation]:
-            return [evaluation_from_summary(r["summary"])
-                    for r in simulate_batch([at(q) for q in requests])]
-    else:
-        run_one = simulator
+            distinct: dict[str, int] = {}
+            slot = [distinct.setdefault(_run_key(at(q)), len(distinct)) for q in requests]
+            first = {k: next(q for q, s in zip(requests, slot, strict=True) if s == k)
+                     for k in distinct.values()}
+            done = run_batch([at(first[k]) for k in range(len(distinct))])
+            return [done[k] for k in slot]
 
-    def evaluate(i: int, amplitude_mm: float) -> Evaluation:
-        return evaluation_from_summary(run_one(at((i, amplitude_mm)))["summary"])
+        def evaluate(i: int, amplitude_mm: float) -> Evaluation:
+            return run_batch([at((i, amplitude_mm))])[0]
+    else:
+        def evaluate(i: int, amplitude_mm: float) -> Evaluation:
+            nonlocal runs
+            runs += 1
+            return evaluation_from_summary(simulator(at((i, amplitude_mm)))["summary"])
 
     searches = [ThresholdSearch(**s["search"]) for s in specs]
     outcomes = run_searches(searches, evaluate, evaluate_many, progress)
     return {"unit": unit["unit"], "results": [
         {"index": s["index"], "row": s["row"], "realization": s["realization"], "key": s["key"],
          "seed": sc.irregularity.seed, **outcome.to_dict()}
-        for s, sc, outcome in zip(specs, scenarios, outcomes, strict=True)]}
+        for s, sc, outcome in zip(specs, scenarios, outcomes, strict=True)], "runs": runs}
+
+
+def _run_key(scenario: Scenario) -> str:
+    """What makes two runs the same run: the scenario, with a zero settlement as none."""
+    if scenario.settlement.amplitude_mm == 0.0:
+        scenario = replace(scenario, settlement=SettlementSpec(kind="none"))
+    return json.dumps(to_dict(scenario), sort_keys=True)
 
 
 def search_results(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -560,7 +758,8 @@ def combine(spec: ThresholdSearchSpec | dict[str, Any],
     n_searches = len(rows) * spec.n_realizations
     return {"rows": rows, "standard": spec.standard, "limits": _limits(spec),
             "tolerance_mm": spec.tolerance_mm, "max_amplitude_mm": spec.max_amplitude_mm,
-            "coarse_step_mm": COARSE_STEP_MM, "n_realizations": spec.n_realizations,
+            "coarse_step_mm": COARSE_STEP_MM, "strategy": spec.strategy,
+            "n_realizations": spec.n_realizations,
             "units_planned": n_searches, "units_done": len(done),
             "complete": len(done) >= n_searches}
 

@@ -280,6 +280,7 @@ class ThresholdSearchIn(Strict):
     tolerance_mm: float = Field(0.5, gt=0, le=20, allow_inf_nan=False)  # SPEC 2.8
     max_amplitude_mm: float = Field(80.0, gt=0, le=1000, allow_inf_nan=False)  # SPEC 3.1
     n_realizations: int = Field(1, ge=1, le=1000)
+    strategy: Literal["predict", "scan"] = "predict"  # solver/threshold.py, module docstring
 
     @model_validator(mode="after")
     def _physical(self) -> ThresholdSearchIn:

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from solver.errors import DivergenceError, InvalidModelError
+from solver.safety import RunSignals, assess
 from solver.scenario import (
     IrregularitySpec,
     Scenario,
@@ -16,9 +17,11 @@ from solver.scenario import (
 )
 from solver.threshold import (
     Evaluation,
+    RunResponse,
     ThresholdSearch,
     combine,
     evaluation_from_summary,
+    forecast,
     plan_units,
     run_searches,
     run_unit,
@@ -36,6 +39,9 @@ def monotone(crossing_mm, power=1.0):
     return evaluate
 
 
+SCAN = {"strategy": "scan"}  # the coarse scan, then pairs
+
+
 def in_order(out):
     return [p["amplitude_mm"] for p in sorted(out.evaluated, key=lambda p: p["order"])]
 
@@ -47,7 +53,7 @@ def in_order(out):
 ])
 def test_linear_response_crosses_to_the_tolerance_in_one_refinement_round(
         crossing, tol, expected_runs):
-    out = search_threshold(monotone(crossing), tolerance_mm=tol)
+    out = search_threshold(monotone(crossing), tolerance_mm=tol, **SCAN)
     assert crossing - tol <= out.threshold_mm <= crossing
     lo, hi = out.bracket_mm
     assert lo <= crossing < hi and hi - lo <= tol * (1 + 1e-9)
@@ -60,7 +66,7 @@ def test_linear_response_crosses_to_the_tolerance_in_one_refinement_round(
 
 
 def test_the_interpolated_pair_straddles_the_crossing():
-    out = search_threshold(monotone(28.3))
+    out = search_threshold(monotone(28.3), **SCAN)
     assert in_order(out) == pytest.approx([10.0, 20.0, 30.0, 40.0, 28.05, 28.55])
     assert out.bracket_mm == pytest.approx((28.05, 28.55))
     assert out.evaluated[1]["amplitude_mm"] == 20.0
@@ -75,7 +81,7 @@ def test_the_interpolated_pair_straddles_the_crossing():
 ])
 def test_curved_responses_cross_within_the_tolerance_in_few_rounds(power, crossing,
                                                                    max_refine_rounds):
-    out = search_threshold(monotone(crossing, power))
+    out = search_threshold(monotone(crossing, power), **SCAN)
     lo, hi = out.bracket_mm
     assert lo <= crossing < hi and hi - lo <= 0.5 * (1 + 1e-9)
     assert crossing - 0.5 <= out.threshold_mm <= crossing
@@ -90,7 +96,7 @@ def test_refinement_rounds_are_bounded_like_bisection_for_any_margin():
     def misleading(a):  # margin says ~80 mm, truth is 21.7 mm
         return Evaluation(safe=a <= 21.7, governing="carbody_acc", margin=1.0 - a / 80.0 if
                           a <= 21.7 else -1e-3)
-    out = search_threshold(misleading, tolerance_mm=0.1)
+    out = search_threshold(misleading, tolerance_mm=0.1, **SCAN)
     lo, hi = out.bracket_mm
     assert lo <= 21.7 < hi and hi - lo <= 0.1 * (1 + 1e-9)
     refine = out.n_evaluations - 4
@@ -98,14 +104,14 @@ def test_refinement_rounds_are_bounded_like_bisection_for_any_margin():
 
 
 def test_a_bound_that_is_not_a_multiple_of_the_step_is_evaluated():
-    out = search_threshold(monotone(100.0), max_amplitude_mm=25.0)
+    out = search_threshold(monotone(100.0), max_amplitude_mm=25.0, **SCAN)
     assert [p["amplitude_mm"] for p in out.evaluated] == [10.0, 20.0, 25.0]
 
 
 def test_non_monotone_response_warns_and_keeps_the_first_crossing():
     def evaluate(a):  # unsafe only in a band [25, 35): the coarse 40 mm point is safe again
         return Evaluation(safe=not 25.0 <= a < 35.0, governing="carbody_acc_max_ms2")
-    out = search_threshold(evaluate)
+    out = search_threshold(evaluate, **SCAN)
     assert 24.5 <= out.threshold_mm < 25.0
     assert any("not monotonic" in w and "40" in w for w in out.warnings)
     # no margins: trisection of [20, 30] -> [23.3, 26.7] -> [24.4, 25.6] -> [24.8, 25.2]
@@ -113,7 +119,7 @@ def test_non_monotone_response_warns_and_keeps_the_first_crossing():
 
 
 def test_no_crossing_reports_the_bound_with_every_coarse_point():
-    out = search_threshold(monotone(500.0), max_amplitude_mm=80.0)
+    out = search_threshold(monotone(500.0), max_amplitude_mm=80.0, **SCAN)
     assert out.threshold_mm is None and out.bracket_mm is None
     assert [p["amplitude_mm"] for p in out.evaluated] == [10.0 * k for k in range(1, 9)]
     assert out.governing == "wheel_load_reduction_rate"
@@ -121,7 +127,7 @@ def test_no_crossing_reports_the_bound_with_every_coarse_point():
 
 
 def test_failing_already_at_small_amplitude_gives_zero_with_a_warning():
-    out = search_threshold(monotone(0.2))  # safe only below 0.2 mm
+    out = search_threshold(monotone(0.2), **SCAN)  # safe only below 0.2 mm
     assert out.threshold_mm == 0.0
     assert out.bracket_mm[1] <= 0.5
     # lo = 0 mm has no margin: trisections 10 -> 3.33 -> 1.11 -> 0.37, then 0 mm itself
@@ -133,7 +139,7 @@ def test_failing_already_at_small_amplitude_gives_zero_with_a_warning():
 def test_a_line_failing_without_settlement_is_named():
     def evaluate(a):
         return Evaluation(safe=False, governing="wheel_load_reduction_rate", margin=-0.1)
-    out = search_threshold(evaluate)
+    out = search_threshold(evaluate, **SCAN)
     assert out.threshold_mm == 0.0 and out.n_evaluations == 4 + 3 * 2 + 1
     assert any("without any settlement" in w for w in out.warnings)
 
@@ -143,7 +149,7 @@ def test_diverged_run_counts_as_unsafe_with_a_warning():
         if a > 33.0:
             raise DivergenceError("runaway", time_s=1.0, step=10)
         return monotone(50.0)(a)
-    out = search_threshold(evaluate)
+    out = search_threshold(evaluate, **SCAN)
     assert 32.5 <= out.threshold_mm <= 33.0
     assert out.governing == "error:diverged"
     assert any("diverged" in w for w in out.warnings)
@@ -165,8 +171,8 @@ def test_a_failing_batch_is_run_one_at_a_time_so_each_failure_is_attributed():
             raise DivergenceError("runaway", time_s=1.0, step=10)
         return monotone(50.0)(a)
 
-    batched = search_threshold(one, evaluate_many=many)
-    alone = search_threshold(one)
+    batched = search_threshold(one, evaluate_many=many, **SCAN)
+    alone = search_threshold(one, **SCAN)
     assert batched == alone
     assert calls[0] == [10.0, 20.0, 30.0, 40.0]
     assert [w for w in batched.warnings if "40 mm failed" in w]
@@ -181,7 +187,7 @@ def test_progress_reaches_one_and_bad_settings_are_refused():
 
 
 def test_the_state_machine_asks_and_takes_rounds():
-    search = ThresholdSearch()
+    search = ThresholdSearch(strategy="scan")
     assert search.pending() == [10.0, 20.0, 30.0, 40.0] and not search.done
     with pytest.raises(ValueError):
         search.give([monotone(28.3)(10.0)])
@@ -194,14 +200,14 @@ def test_the_state_machine_asks_and_takes_rounds():
 
 def test_lockstep_gives_each_search_what_it_gives_alone_with_one_call_a_round():
     cases = [monotone(28.3), monotone(61.0, 2.0), monotone(500.0), monotone(0.2)]
-    alone = [search_threshold(f) for f in cases]
+    alone = [search_threshold(f, **SCAN) for f in cases]
     calls = []
 
     def many(requests):
         calls.append(requests)
         return [cases[i](a) for i, a in requests]
 
-    searches = [ThresholdSearch() for _ in cases]
+    searches = [ThresholdSearch(strategy="scan") for _ in cases]
     together = run_searches(searches, lambda i, a: cases[i](a), many)
     assert together == alone
     assert len(calls) == max(s.rounds for s in searches)
@@ -209,6 +215,96 @@ def test_lockstep_gives_each_search_what_it_gives_alone_with_one_call_a_round():
     assert sum(len(c) for c in calls) == sum(o.n_evaluations for o in alone)
     for c in calls:  # each round asks each unfinished search once, in search order
         assert [i for i, _ in c] == sorted(i for i, _ in c)
+
+
+# ------------------------------------------------------------------ the predict strategy
+
+def carbody_signals(amplitude_mm, curvature=0.0):
+    """Signals of a 4 s run at 350 km/h: steady wheel loads, and a car body that rings at 2 Hz
+    from the irregularity near t = 1 s (peak 0.5 m/s²) plus a settlement response near t = 3 s
+    growing with the amplitude (linear, plus ``curvature`` times its square)."""
+    t = np.arange(4000) / 1000.0
+    ring = 0.5 * np.exp(-(((t - 1.0) / 0.15) ** 2)) * np.cos(2 * np.pi * 2.0 * (t - 1.0))
+    pulse = np.exp(-(((t - 3.0) / 0.2) ** 2)) * np.cos(2 * np.pi * 1.5 * (t - 3.0))
+    s = amplitude_mm / 40.0
+    acc = ring + (s + curvature * s * s) * pulse
+    return RunSignals(t_s=t, x_front_m=20.0 + 97.2 * t,
+                      wheel_rail_force_N=np.full((2, t.size), 7e4),
+                      static_wheel_load_N=np.array([7e4, 7e4]), carbody_acc_ms2=acc[None, :],
+                      speed_ms=97.2, rail_displacement_max_m=1e-3)
+
+
+def signal_evaluator(curvature=0.0, with_signals=True):
+    limits = {"standard": "TB10621-2014"}
+
+    def evaluate(a):
+        signals = carbody_signals(a, curvature)
+        ev = evaluation_from_summary(assess(signals, overrides=limits)["summary"])
+        return replace(ev, response=RunResponse(signals, limits)) if with_signals else ev
+    return evaluate
+
+
+def true_crossing(evaluate, lo=0.0, hi=80.0):
+    while hi - lo > 1e-4:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if evaluate(mid).safe else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def test_a_forecast_from_two_runs_signals_ends_a_linear_search_in_two_rounds():
+    evaluate = signal_evaluator()
+    crossing = true_crossing(evaluate)
+    assert 45.0 < crossing < 60.0  # the settlement's own peak, after the standard's filter
+    out = search_threshold(evaluate)
+    assert in_order(out)[:2] == [0.0, 80.0] and out.n_evaluations == 4
+    lo, hi = out.bracket_mm
+    assert lo <= crossing < hi and hi - lo <= 0.5 * (1 + 1e-9)
+    assert out.governing == "carbody_acc_ms2" and out.warnings == []
+    # the forecast follows the peak from t = 1 s to t = 3 s; the straight line through the
+    # two runs' scalar margins does not, and needs more runs for the same bracket
+    scalar = search_threshold(signal_evaluator(with_signals=False))
+    assert scalar.n_evaluations > out.n_evaluations
+    assert scalar.bracket_mm[0] <= crossing < scalar.bracket_mm[1]
+
+
+@pytest.mark.parametrize("curvature", [0.3, -0.1])
+def test_a_curved_response_is_closed_by_the_next_forecast_from_the_pair(curvature):
+    evaluate = signal_evaluator(curvature)
+    crossing = true_crossing(evaluate)
+    out = search_threshold(evaluate)
+    lo, hi = out.bracket_mm
+    assert lo <= crossing < hi and hi - lo <= 0.5 * (1 + 1e-9)
+    assert out.n_evaluations == 6  # anchors, the first forecast's pair, the second's
+    first_pair, second_pair = in_order(out)[2:4], in_order(out)[4:6]
+    assert not first_pair[0] <= crossing < first_pair[1]  # the straight line missed
+    # three runs make a parabola, exact for this response: the second pair is centred on it
+    assert 0.5 * sum(second_pair) == pytest.approx(crossing, abs=0.02)
+
+
+def test_the_predict_strategy_reports_the_ends_it_finds():
+    above = search_threshold(signal_evaluator(), max_amplitude_mm=30.0)
+    assert above.threshold_mm is None and above.n_evaluations == 2
+    assert any("30 mm" in w for w in above.warnings)
+    failing = search_threshold(lambda a: Evaluation(safe=False, governing="carbody_acc_ms2",
+                                                    margin=-0.1))
+    assert failing.threshold_mm == 0.0 and failing.n_evaluations == 2
+    assert any("without any settlement" in w for w in failing.warnings)
+    with pytest.raises(InvalidModelError) as err:
+        ThresholdSearch(strategy="golden")
+    assert err.value.field == "strategy"
+
+
+def test_forecasts_give_way_to_scalar_pairs_so_rounds_stay_bounded():
+    """A forecast that is always wrong (signals of another, safer line) still ends."""
+    truth, wrong = signal_evaluator(), signal_evaluator(-0.6)
+
+    def evaluate(a):
+        return replace(truth(a), response=wrong(a).response)
+    out = search_threshold(evaluate, tolerance_mm=0.1)
+    crossing = true_crossing(truth)
+    lo, hi = out.bracket_mm
+    assert lo <= crossing < hi and hi - lo <= 0.1 * (1 + 1e-9)
+    assert out.n_evaluations <= 2 + 2 * (3 + 2 * math.ceil(math.log(80 / 0.1, 3)))
 
 
 # ------------------------------------------------------------------ plan, units, combine
@@ -267,7 +363,7 @@ def test_plan_units_groups_the_searches_of_one_model():
     assert sc.settlement.kind == "pier" and sc.settlement.pier == 6
     assert sc.outputs.time_histories is False and sc.limits["standard"] == "TB10621-2014"
     assert first["search"] == {"tolerance_mm": 0.5, "max_amplitude_mm": 80.0,
-                               "coarse_step_mm": 10.0}
+                               "coarse_step_mm": 10.0, "strategy": "predict"}
 
 
 def test_realisations_share_their_row_unit():
@@ -307,7 +403,10 @@ def test_units_run_and_combine_into_rows():
     assert 27.5 <= pier350["threshold_mm"] <= 28.0
     assert pier350["governing"] == "wheel_load_reduction_rate"
     assert pier350["evaluated"][0]["indices"]["carbody_acc_max_ms2"] == 0.3
-    assert pier350["n_evaluations"] == 4 + 2  # linear in the amplitude: one interpolated pair
+    # this simulator gives verdicts without signals: the predict strategy runs 0 mm and the
+    # bound, then scalar pairs; at 0 mm the car body governs (margin 0.77), so the margin's
+    # straight line misses once before the pairs close in
+    assert pier350["n_evaluations"] == 8
     assert rows[("pier", 250.0, 20.0)]["threshold_mm"] > pier350["threshold_mm"]
     assert rows[("pier", 350.0, 40.0)]["threshold_mm"] > pier350["threshold_mm"]
     assert rows[("bending", 350.0, 20.0)]["threshold_mm"] < pier350["threshold_mm"]
@@ -332,26 +431,46 @@ def test_combine_over_grouped_units_equals_one_search_per_row():
 
 def test_a_unit_steps_its_searches_in_lockstep_one_batch_a_round(monkeypatch):
     import solver.batch
-    import solver.simulate
 
     batches = []
 
     def fake_batch(scenarios):
         batches.append([(s.settlement.kind, s.settlement.amplitude_mm) for s in scenarios])
-        return [fake_simulator(s) for s in scenarios]
+        return [(fake_simulator(s), None) for s in scenarios]
 
-    monkeypatch.setattr(solver.batch, "simulate_batch", fake_batch)
-    monkeypatch.setattr(solver.simulate, "simulate", fake_simulator)
+    monkeypatch.setattr(solver.batch, "simulate_batch_signals", fake_batch)
     seen = []
     unit = plan_units(small_spec(speeds_kmh=[350.0], transition_lengths_m=[20.0]))[0]
+    for s in unit["searches"]:
+        s["search"]["strategy"] = "scan"
     batched = run_unit(unit, seen.append)
     alone = run_unit(unit, simulator=fake_simulator)
-    assert batched == alone
+    assert batched == alone and batched["runs"] == 2 * (4 + 2)
     assert len(batches) == 2  # coarse chunk, then the pair, for both searches together
     assert batches[0] == [("pier", a) for a in (10.0, 20.0, 30.0, 40.0)] + [
         ("bending", a) for a in (10.0, 20.0, 30.0, 40.0)]
     assert len(batches[1]) == 4
     assert seen == sorted(seen) and seen[-1] == pytest.approx(1.0)
+
+
+def test_a_unit_runs_the_zero_settlement_once_for_all_its_searches(monkeypatch):
+    import solver.batch
+
+    batches = []
+
+    def fake_batch(scenarios):
+        batches.append([(s.settlement.kind, s.settlement.amplitude_mm) for s in scenarios])
+        return [(fake_simulator(s), None) for s in scenarios]
+
+    monkeypatch.setattr(solver.batch, "simulate_batch_signals", fake_batch)
+    unit = plan_units(small_spec(speeds_kmh=[350.0], transition_lengths_m=[20.0]))[0]
+    batched = run_unit(unit)
+    alone = run_unit(unit, simulator=fake_simulator)
+    assert batched["results"] == alone["results"]
+    assert batches[0] == [("pier", 0.0), ("pier", 80.0), ("bending", 80.0)]  # 0 mm once
+    assert batched["runs"] == alone["runs"] - 1 == sum(len(b) for b in batches)
+    for r in batched["results"]:  # each search still reports the 0 mm point as its own
+        assert r["evaluated"][0]["amplitude_mm"] == 0.0 and r["evaluated"][0]["safe"]
 
 
 def test_realisations_give_mean_and_5th_percentile():
@@ -403,6 +522,7 @@ def test_real_small_model_search_end_to_end():
     (unit,) = plan_units(spec)
     (search,) = unit["searches"]
     search["search"]["coarse_step_mm"] = 40.0  # coarse settings: one chunk 40, 80, then pairs
+    search["search"]["strategy"] = "scan"
     result = combine(spec, [run_unit(unit)])  # simulate_batch a round, verdicts simulate's
     row = result["rows"][0]
     assert result["complete"] and row["n_evaluations"] == len(row["evaluated"])
@@ -434,6 +554,53 @@ def test_real_small_model_search_end_to_end():
         assert again["summary"]["safe"] is safe
         assert evaluation_from_summary(again["summary"]).margin == pytest.approx(
             point["margin"], rel=1e-6, abs=1e-9)
+
+
+def test_real_small_model_predict_agrees_with_the_scan_in_fewer_runs():
+    spec = ThresholdSearchSpec(base=scenario_from_dict(SMALL_LINE), speeds_kmh=[300.0],
+                               transition_lengths_m=[10.0],
+                               settlements=[SettlementSpec(kind="bending"),
+                                            SettlementSpec(kind="pier", pier=2)])
+    (unit,) = plan_units(spec)
+    predicted = run_unit(unit)
+    for s in unit["searches"]:
+        s["search"]["strategy"] = "scan"
+    scanned = run_unit(unit)
+    assert scanned["runs"] == 2 * (8 + 2)  # both past 40 mm: two chunks each, one pair
+    assert predicted["runs"] <= 1 + 2 * (1 + 2 + 2)  # 0 mm shared; the bound; two pairs at most
+    for p, q in zip(predicted["results"], scanned["results"], strict=True):
+        (plo, phi), (qlo, qhi) = p["bracket_mm"], q["bracket_mm"]
+        assert phi - plo <= 0.5 + 1e-9 and max(plo, qlo) < min(phi, qhi)  # one crossing
+        assert p["governing"] == q["governing"] and p["warnings"] == []
+
+
+def test_no_settlement_is_the_same_run_whatever_kind_carries_it():
+    from solver.simulate import simulate
+
+    base = scenario_from_dict(SMALL_LINE)
+    pier = simulate(replace(base, settlement=SettlementSpec(kind="pier", pier=2, amplitude_mm=0)))
+    bend = simulate(replace(base, settlement=SettlementSpec(kind="bending", amplitude_mm=0.0)))
+    assert pier["summary"] == bend["summary"] and pier["per_wheel"] == bend["per_wheel"]
+
+
+def test_forecast_from_two_real_runs_matches_a_run_between_them():
+    """The linearity the predict strategy leans on, on the real model: a run at 10 mm
+    against the forecast from runs at 0 and 20 mm (and at 30 from 0, 20 and 40)."""
+    from solver.batch import simulate_batch_signals
+
+    base = scenario_from_dict(SMALL_LINE)
+    amps = [0.0, 10.0, 20.0, 30.0, 40.0]
+    runs = simulate_batch_signals([replace(base, settlement=SettlementSpec(
+        kind="bending", amplitude_mm=a)) for a in amps])
+    ev = {a: replace(evaluation_from_summary(doc["summary"]),
+                     response=RunResponse(sig, base.limits))
+          for a, (doc, sig) in zip(amps, runs, strict=True)}
+    for nodes, target in (([0.0, 20.0], 10.0), ([0.0, 20.0, 40.0], 30.0)):
+        got = forecast([(a, ev[a].response) for a in nodes], target)
+        want = ev[target]
+        for name in ("wheel_load_reduction_rate_max", "carbody_acc_max_ms2"):
+            assert got.indices[name] == pytest.approx(want.indices[name], rel=0.005), name
+        assert got.margin == pytest.approx(want.margin, abs=0.002)
 
 
 def test_worker_processes_give_the_same_search_as_one_process():
