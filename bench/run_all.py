@@ -195,8 +195,29 @@ def _fig11_spec(**base: Any) -> dict:
 
 def _search_counts(result: dict) -> dict:
     rows = result["rows"]
-    return {"searches": len(rows), "runs": sum(r.get("n_evaluations", 0) for r in rows),
-            "units": len(plan_units(result["search"]))}
+    runs = result.get("runs", sum(r.get("n_evaluations", 0) for r in rows))  # simulations
+    return {"searches": len(rows), "runs": runs, "units": len(plan_units(result["search"])),
+            "strategy": result["search"].get("strategy", "scan")}
+
+
+def threshold_strategies(run: dict, processes: int = 2) -> dict:
+    """The same real searches (350 km/h; 20/30 m; pier 6 and bending; a window of the
+    passage) with the ``scan`` and ``predict`` strategies, side by side: runs, rounds' wall
+    time, and whether the two brackets overlap (the same crossing to the tolerance)."""
+    spec = {**_fig11_spec(run=run), "speeds_kmh": [350], "transition_lengths_m": [20, 30]}
+    out: dict = {"window": run, "processes": processes, "by_strategy": {}}
+    brackets = {}
+    for strategy in ("scan", "predict"):
+        t0 = time.perf_counter()
+        result = run_threshold_search({**spec, "strategy": strategy}, processes=processes)
+        wall = time.perf_counter() - t0
+        brackets[strategy] = [r["bracket_mm"] for r in result["rows"]]
+        out["by_strategy"][strategy] = {**_search_counts(result), "wall_s": wall,
+                                        "thresholds": [r["threshold_mm"] for r in result["rows"]]}
+    out["overlap"] = all(a is None and b is None or (a is not None and b is not None
+                                                      and max(a[0], b[0]) < min(a[1], b[1]))
+                         for a, b in zip(brackets["scan"], brackets["predict"], strict=True))
+    return out
 
 
 def threshold_scaling(run: dict, processes: tuple[int, ...] = (1, 2)) -> dict:
@@ -321,10 +342,13 @@ def write(res: dict, args) -> str:
     if m:
         when = f" on {m['date']} (`--map`)" if "date" in m else ""
         lines += [f"Measured whole{when}, full default passages (256 m, dt 1e-4 s), "
-                  f"{m['processes']} worker processes: **{m['wall_s'] / 60:.1f} min** "
+                  f"{m['processes']} worker processes, strategy `{m.get('strategy', 'scan')}`: "
+                  f"**{m['wall_s'] / 60:.1f} min** "
                   f"(target <= 10) for {m['searches']} searches in {m['units']} units of "
                   "searches sharing a model, "
-                  f"{m['runs']} runs in all ({m['runs'] / m['searches']:.1f} per search).", "",
+                  f"{m['runs']} runs in all ({m['runs'] / m['searches']:.1f} per search; the "
+                  "runs column counts each search's own points, a unit's 0 mm run among them).",
+                  "",
                   "| kind | speed km/h | transition m | threshold mm | governing | runs |",
                   "| --- | --- | --- | --- | --- | --- |"]
         for r in m["rows"]:
@@ -340,6 +364,20 @@ def write(res: dict, args) -> str:
     for p, r in sc["by_processes"].items():
         lines.append(f"| {p} | {r['searches']} | {r['runs']} | {r['wall_s']:.1f} | "
                      f"{r['runs_per_min']:.1f} |")
+    st = res.get("strategies")
+    if st:
+        lines += ["", f"Strategies side by side, the same searches (350 km/h; 20/30 m; pier 6 and "
+                      f"bending) over a window {st['window']}, {st['processes']} processes:", "",
+                  "| strategy | searches | runs | wall s | thresholds mm |",
+                  "| --- | --- | --- | --- | --- |"]
+        for name, r in st["by_strategy"].items():
+            thr = ", ".join("none" if t is None else f"{t:.2f}" for t in r["thresholds"])
+            lines.append(f"| {name} | {r['searches']} | {r['runs']} | {r['wall_s']:.1f} | "
+                         f"{thr} |")
+        a, b = st["by_strategy"]["scan"], st["by_strategy"]["predict"]
+        lines += ["", f"predict vs scan: **{a['wall_s'] / b['wall_s']:.2f}x** less wall time, "
+                      f"{a['runs'] / b['runs']:.2f}x fewer runs; brackets overlap (one crossing "
+                      f"to the tolerance): {'yes' if st['overlap'] else 'NO'}."]
     ps = sorted(sc["by_processes"])
     if len(ps) == 2:
         one, two = (sc["by_processes"][p] for p in ps)
@@ -393,6 +431,9 @@ def main() -> None:
     print("coarse scan done", flush=True)
     res["scaling"] = threshold_scaling({"start_m": 110.0, "distance_m": 40.0 if quick else 80.0})
     print("threshold scaling done", flush=True)
+    res["strategies"] = threshold_strategies({"start_m": 110.0,
+                                              "distance_m": 40.0 if quick else 80.0})
+    print("threshold strategies done", flush=True)
     if args.map:
         res["map"] = {**threshold_map(2), "date": f"{datetime.now(UTC):%Y-%m-%d %H:%M UTC}"}
         MAP_RESULT.write_text(json.dumps(res["map"], indent=1) + "\n")

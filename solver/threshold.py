@@ -802,6 +802,9 @@ def run_threshold_search(spec: ThresholdSearchSpec | dict[str, Any],
 
     processes : worker processes running units side by side (1: in this process). Units
         are independent; the longest (slowest speed: most steps) are started first.
+
+    Returns :func:`combine`'s result with the request (``search``) and the number of
+    simulations run (``runs``; a unit's shared 0 mm run counts once).
     """
     spec = _as_spec(spec)
     units = plan_units(spec)
@@ -812,7 +815,8 @@ def run_threshold_search(spec: ThresholdSearchSpec | dict[str, Any],
         for i, unit in enumerate(units):
             step = None if progress is None else (lambda f, i=i: progress((i + f) / len(units)))
             results.append(run_unit(unit, step))
-        return {**combine(spec, results), "search": to_dict(spec)}
+        return {**combine(spec, results), "search": to_dict(spec),
+                "runs": sum(r["runs"] for r in results)}
     import multiprocessing as mp  # only for the multi-process path
 
     order = sorted(units, key=lambda u: u["searches"][0]["key"]["speed_kmh"])
@@ -823,4 +827,5 @@ def run_threshold_search(spec: ThresholdSearchSpec | dict[str, Any],
             if progress is not None:
                 progress(len(results) / len(units))
     results.sort(key=lambda r: r["unit"])
-    return {**combine(spec, results), "search": to_dict(spec)}
+    return {**combine(spec, results), "search": to_dict(spec),
+            "runs": sum(r["runs"] for r in results)}
