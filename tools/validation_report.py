@@ -380,16 +380,20 @@ def threshold_trends(rows: list[dict[str, Any]], bound_mm: float, tol_mm: float)
 def abutment_search(run: Runner) -> dict[str, Any]:
     """Threshold of the abutment settling with its fill (350 km/h, 20 m): the same search
     (:func:`solver.threshold.search_threshold`, TB 10621-2014 limits) on ``profile`` runs."""
-    from solver.batch import simulate_batch
-    from solver.threshold import evaluation_from_summary, search_threshold
+    from dataclasses import replace
+
+    from solver.batch import simulate_batch_signals
+    from solver.threshold import RunResponse, evaluation_from_summary, search_threshold
 
     def scenarios(amplitudes: list[float]):
         return [scenario_from_dict(run._with_solver(seed_cases.abutment_with_fill(a)))
                 for a in amplitudes]
 
-    def many(amplitudes: list[float]):
-        return [evaluation_from_summary(r["summary"])
-                for r in simulate_batch(scenarios(amplitudes))]
+    def many(amplitudes: list[float]):  # verdicts with the runs' signals, for the forecasts
+        batch = scenarios(amplitudes)
+        return [replace(evaluation_from_summary(doc["summary"]),
+                        response=RunResponse(signals, sc.limits))
+                for sc, (doc, signals) in zip(batch, simulate_batch_signals(batch), strict=True)]
 
     return run._cached("abutment_with_fill_threshold_350kmh", lambda: search_threshold(
         lambda a: many([a])[0], evaluate_many=many, tolerance_mm=0.5).to_dict())

@@ -144,8 +144,8 @@ def test_threshold_coarse_scan_through_evaluate_many_gives_the_same_search():
         calls.append(list(amplitudes))
         return [evaluate(a) for a in amplitudes]
 
-    plain = search_threshold(evaluate)
-    batched = search_threshold(evaluate, evaluate_many=many)
+    plain = search_threshold(evaluate, strategy="scan")
+    batched = search_threshold(evaluate, evaluate_many=many, strategy="scan")
     assert calls[0] == [10.0, 20.0, 30.0, 40.0]  # the first coarse chunk, one batch
     assert batched == plain  # the failing batch ran again one at a time, same search
     # no margins given: trisections of [20, 30], [20, 23.33] and [22.22, 23.33]
