@@ -5,7 +5,7 @@ Usage: ``python bench/run_all.py --quick`` (about 10 minutes on the shared 2-cor
 one invocation so ratios are comparable; the machine is shared, so absolute times are noisy.
 
 Sections: linear-algebra candidates on the default model's K_eff; batched vs one-at-a-time
-stepping for 1, 4, 8, 16 runs; DOF*steps/s of the default coupled run and its per-step time
+stepping for 1, 2, 4, 8, 16 runs; DOF*steps/s of the default coupled run and its per-step time
 over one bare solve pair; the seed's threshold map (measured per-run times with 1 and 2 worker
 processes, the map's wall time extrapolated from them, clearly labelled); peak memory of a
 worker running the default model and a batch of 16.
@@ -422,7 +422,7 @@ def main() -> None:
     res = {"batch_steps": setup.geometry.n_steps}
     res["linear_algebra"] = linear_algebra(setup, 30 if quick else 100)
     print("linear algebra done", flush=True)
-    res["batching"] = batching(setup, (1, 4, 8, 16), 3)
+    res["batching"] = batching(setup, (1, 2, 4, 8, 16), 3)
     print("batching done", flush=True)
     res["throughput"] = throughput(_default_setup(30.0 if quick else 120.0), 100)
     print("throughput done", flush=True)

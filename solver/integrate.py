@@ -26,6 +26,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 import scipy.linalg as la
@@ -42,6 +43,17 @@ NEWTON_TOL_M = 1e-14  # contact-compression step below which Newton has converge
 NEWTON_MAX_ITER = 40
 BLOCK_NODES = 32  # rail nodes whose K_eff^-1 columns are computed together (one multi-RHS solve)
 FLEX_CHUNK = 64  # time levels whose contact flexibilities are computed together (vectorised)
+# Batches of up to this many runs keep their state column-major and form the effective loads
+# one column at a time: scipy's block product (csr_matvecs) is slow for few columns, and the
+# column-major state needs no layout change around the solve. Default model (8352 DOFs),
+# best of 10 interleaved, load product + solve (+ copy into the C-ordered state), ms:
+# 2 runs 0.76-0.89 column-major vs 0.89-1.12 C-ordered; 3 runs a tie; 4 runs 1.47-1.55 vs
+# 1.35-1.41. Product alone: 2 columns 0.31 one at a time vs 0.39 as a block, 4: 0.61 vs 0.44.
+PER_COLUMN_RUNS = 2
+# Up to this many live runs' contact Newton steps take one LAPACK call each, more one stacked
+# solve. Recorded steps of the default model, ms a call: 2 runs 0.081 vs 0.094 stacked,
+# 4 runs 0.094 vs 0.101, 6 runs 0.104 vs 0.102, 8 runs 0.114 vs 0.106.
+GESV_RUNS = 5
 _gemv = la.get_blas_funcs("gemv", dtype=np.float64)
 _gemm = la.get_blas_funcs("gemm", dtype=np.float64)
 try:  # optional: CHOLMOD through scikit-sparse (extra "fast"); the LAPACK/SuperLU paths remain
@@ -314,7 +326,7 @@ class _ContactCoupler:
 
     def subtract(self, step: int, force: NDArray[np.float64], u: NDArray[np.float64],
                  Z: NDArray[np.float64]) -> None:
-        """u -= sum_i K_eff^-1 c_i^T P_i in place; force (R, m), u (n, R) C order.
+        """u -= sum_i K_eff^-1 c_i^T P_i in place; force (R, m), u (n, R) either order.
 
         One run: each contact's four rail rows accumulate straight into u (no n x m
         influence block); several runs: the influence block Z (n, m) and one product.
@@ -326,8 +338,13 @@ class _ContactCoupler:
                 _gemv(-p[i], self.buf[r0:r0 + 4].T, coeff[i, :4], 1.0, flat, overwrite_y=True)
             flat[self.support] -= p @ self.wheel_rows[self.wheel_index[step]]
             return
-        # u (n, R) C order is u.T (R, n) column-major: u.T -= P Z^T in place
-        _gemm(-1.0, force, self.influence(step, Z), 1.0, u.T, trans_b=True, overwrite_c=True)
+        Z = self.influence(step, Z)
+        if u.flags.f_contiguous:  # u -= Z P^T in place
+            _gemm(-1.0, Z, force, 1.0, u, trans_b=True, overwrite_c=True)
+        elif u.flags.c_contiguous:  # u (n, R) C order is u.T (R, n) column-major: u.T -= P Z^T
+            _gemm(-1.0, force, Z, 1.0, u.T, trans_b=True, overwrite_c=True)
+        else:
+            u -= Z @ force.T
 
 
 def _residual(dz: NDArray, F: NDArray, G: float, d0: NDArray) -> NDArray:
@@ -336,17 +353,6 @@ def _residual(dz: NDArray, F: NDArray, G: float, d0: NDArray) -> NDArray:
     g += dz
     g -= d0
     return g
-
-
-def _solve_small(J: NDArray, b: NDArray) -> tuple[NDArray, bool]:
-    """x (k, m) with J[i] x[i] = b[i] for J (k, m, m); one LAPACK call when k = 1."""
-    if J.shape[0] == 1:  # the usual single run: skip numpy's stacked-solve overhead
-        _, _, x, info = _gesv(J[0], b[0])
-        return x[None, :], info != 0
-    try:
-        return np.linalg.solve(J, b[:, :, None])[:, :, 0], False
-    except np.linalg.LinAlgError:
-        return b, True
 
 
 def _solve_contacts_one(d0: NDArray, F: NDArray, G: float, dz0: NDArray, t: float,
@@ -385,33 +391,54 @@ def _solve_contacts(d0: NDArray, F: NDArray, G: float, dz0: NDArray, t: float,
     Returns dz (R, m) and the Newton iterations of each run (R,). A run is
     converged when |g| <= NEWTON_TOL_M (g in metres of compression; the
     Jacobian I + F dP/dz has real eigenvalues >= 1, so the error in dz is of
-    the order of |g|) and is then left alone while the others go on.
+    the order of |g|) and is then left alone while the others go on (its step
+    length is zero). The live runs' Jacobians are solved with one LAPACK call each
+    when there are at most GESV_RUNS of them, else with one stacked solve.
     """
     if d0.shape[0] == 1:
         return _solve_contacts_one(d0, F, G, dz0, t, step)
+    R, m = d0.shape
     dz = dz0.copy()
     g = _residual(dz, F, G, d0)
-    iterations = np.zeros(d0.shape[0], dtype=np.int64)
-    eye = np.eye(d0.shape[1])
+    norm = np.abs(g).max(axis=1)
+    iterations = np.zeros(R, dtype=np.int64)
+    delta = np.zeros((R, m))
+    lam = np.empty(R)
+    diag = np.arange(m)
     for _ in range(NEWTON_MAX_ITER + 1):
-        norm0 = np.max(np.abs(g), axis=1)
-        live = np.flatnonzero(norm0 > NEWTON_TOL_M)
-        if live.size == 0:
+        live = norm > NEWTON_TOL_M
+        if not live.any():
             return dz, iterations
-        J = eye + F[None, :, :] * hertz_stiffness(dz[live], G)[:, None, :]
-        delta, singular = _solve_small(J, -g[live])
-        if singular:
+        J = F[None, :, :] * hertz_stiffness(dz, G)[:, None, :]
+        J[:, diag, diag] += 1.0
+        rows = np.flatnonzero(live)
+        if rows.size <= GESV_RUNS:  # one LAPACK call a run: no stacked-solve overhead
+            for j in rows:
+                _, _, delta[j], info = _gesv(J[j], -g[j])
+                if info != 0:
+                    break
+        else:
+            try:
+                delta[rows] = np.linalg.solve(J[rows], -g[rows][:, :, None])[:, :, 0]
+                info = 0
+            except np.linalg.LinAlgError:
+                info = 1
+        if info != 0:
             raise ConvergenceError(f"singular contact Jacobian at t = {t:.6f} s (step {step})")
-        lam = np.ones(live.size)
+        lam[:] = live  # converged runs take no step
         while True:
-            trial = dz[live] + lam[:, None] * delta
-            g_trial = _residual(trial, F, G, d0[live])
-            worse = (np.max(np.abs(g_trial), axis=1) >= norm0[live]) & (lam >= 1e-6)
+            trial = dz + lam[:, None] * delta
+            g_trial = _residual(trial, F, G, d0)
+            norm_trial = np.abs(g_trial).max(axis=1)
+            worse = (norm_trial >= norm) & (lam >= 1e-6)
             if not worse.any():
                 break
             lam[worse] *= 0.5
-        dz[live], g[live] = trial, g_trial
-        iterations[live] += 1
+        if live.all():
+            dz, g, norm = trial, g_trial, norm_trial
+        else:
+            dz[live], g[live], norm[live] = trial[live], g_trial[live], norm_trial[live]
+        iterations += live
     raise ConvergenceError(f"wheel-rail contact Newton did not converge at t = {t:.6f} s "
                            f"(step {step})")
 
@@ -634,23 +661,29 @@ class NewmarkCombos:
         w2' = (a1 + a4 a1 + a5 a0) u' - a4 w2 - a5 w1,
 
     so a step updates two arrays in place instead of rebuilding w from u, v and a
-    and then updating v and a (same equations, fewer passes over memory). Arrays are
-    (n, R) C-ordered: the sparse product runs over the runs of each row at once.
+    and then updating v and a (same equations, fewer passes over memory).
+
+    Layout (``order``): batches of more than PER_COLUMN_RUNS runs keep (n, R) arrays
+    C-ordered, so one sparse product runs over the runs of each row at once; smaller
+    batches keep them column-major, the layout the factor's solve returns, and form
+    the load one column at a time into a block allocated once.
     """
 
     def __init__(self, run: RunInput, n_runs: int) -> None:
         self.a = run.scheme.coefficients(run.dt_s)
         a, n, sys = self.a, run.system.n_dof, run.system
-        self.n = n
+        self.n, self.n_runs = n, n_runs
+        self.order: Literal["C", "F"] = "F" if n_runs <= PER_COLUMN_RUNS else "C"
         self.MCf = sp.csr_array(sp.hstack([sys.M, sys.C, sp.csr_array(sys.f_N[:, None])],
                                           format="csr"))
-        self.w = np.zeros((2 * n + 1, n_runs))  # [w1; w2; 1], C order
+        self.w = np.zeros((2 * n + 1, n_runs), order=self.order)  # [w1; w2; 1]
         self.w[2 * n] = 1.0
         self.w1, self.w2 = self.w[:n], self.w[n:2 * n]
         self.c1 = a[0] + a[2] * a[1] + a[3] * a[0]
         self.c2 = a[1] + a[4] * a[1] + a[5] * a[0]
-        self.tmp = np.zeros((n, n_runs))
-        self.tmp2 = np.zeros((n, n_runs))
+        self.tmp = np.zeros((n, n_runs), order=self.order)
+        self.tmp2 = np.zeros((n, n_runs), order=self.order)
+        self.r = np.zeros((n, n_runs), order="F") if n_runs > 1 and self.order == "F" else None
 
     def load(self, u: NDArray, v: NDArray, acc: NDArray) -> None:
         """Start from displacement, velocity and acceleration (n, R)."""
@@ -659,8 +692,16 @@ class NewmarkCombos:
         self.w2[...] = a[1] * u + a[4] * v + a[5] * acc
 
     def rhs(self) -> NDArray:
-        """Effective load ``f + M w1 + C w2``, (n, R) C order (a new array)."""
-        return self.MCf @ self.w
+        """Effective load ``f + M w1 + C w2``, (n, R) in ``order``.
+
+        A C-ordered block (or one column) is a new array; column-major loads are
+        written into one block reused every step.
+        """
+        if self.r is None:
+            return self.MCf @ self.w
+        for j in range(self.n_runs):
+            self.r[:, j] = self.MCf @ self.w[:, j]
+        return self.r
 
     def acceleration(self, u_new: NDArray, dofs: NDArray) -> NDArray:
         """a' at ``dofs`` for the new displacement, (k, R)."""
@@ -718,10 +759,12 @@ def integrate_batch(runs: list[RunInput], progress: Callable[[float], None] | No
 
     Returns
     -------
-    One :class:`History` per run, in order. Per step: one sparse product for the block of
-    effective loads (:class:`NewmarkCombos`), one solve with the (n, R) block, each run's own
-    contact Newton vectorised over wheels and runs with the shared flexibility F (m, m), and
-    the rank-m update ``U -= Z P^T`` with Z (n, m) the influence columns.
+    One :class:`History` per run, in order. Per step: the block of effective loads
+    (:class:`NewmarkCombos`: one sparse product, or one a column for batches of up to
+    PER_COLUMN_RUNS runs, whose state stays in the solve's column-major layout), one solve
+    with the (n, R) block, each run's own contact Newton vectorised over wheels and runs
+    with the shared flexibility F (m, m), and the rank-m update ``U -= Z P^T`` with Z (n, m)
+    the influence columns.
     """
     if not runs:
         return []
@@ -750,6 +793,7 @@ def integrate_batch(runs: list[RunInput], progress: Callable[[float], None] | No
         Z = np.zeros((n, path.n_contacts), order="F")
     forces = [r.forces for r in runs]
     moving = any(f is not None for f in forces)
+    u_rows = np.zeros((n, R)) if combos.order == "C" and R > 1 else None
     v_final = v
     for step in range(1, steps + 1):
         t = step * first.dt_s
@@ -759,7 +803,10 @@ def integrate_batch(runs: list[RunInput], progress: Callable[[float], None] | No
                 if f is not None:
                     f.add_to(step, rhs[:, j])
         t0 = clock()
-        u = np.ascontiguousarray(factor.solve(rhs)).reshape(n, R)
+        u = factor.solve(rhs).reshape(n, R)  # column-major
+        if u_rows is not None:  # the block layout: into the C-ordered state array
+            np.copyto(u_rows, u)
+            u = u_rows
         solve_s += clock() - t0
         if coupler is not None:
             d0 = np.einsum("ik,ikr->ri", path.coeff[step], u[path.dofs[step]])
