@@ -6,9 +6,10 @@ one invocation so ratios are comparable; the machine is shared, so absolute time
 
 Sections: linear-algebra candidates on the default model's K_eff; batched vs one-at-a-time
 stepping for 1, 2, 4, 8, 16 runs; DOF*steps/s of the default coupled run and its per-step time
-over one bare solve pair; the seed's threshold map (measured per-run times with 1 and 2 worker
-processes, the map's wall time extrapolated from them, clearly labelled); peak memory of a
-worker running the default model and a batch of 16.
+over one bare solve pair; threshold searches on 1 and 2 worker processes, and with the two
+search strategies; with ``--map``, the seed's whole threshold map measured on 2 processes (else
+the last such measurement, with its date); peak memory of a worker running the default model
+and a batch of 16.
 """
 
 from __future__ import annotations
