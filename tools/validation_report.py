@@ -320,14 +320,19 @@ def section_thresholds(run: Runner, fig: Figures, full: bool) -> list[str]:
             for r in out["rows"]]
     lines = ["## 6. Settlement thresholds (seed Fig. 11)", "",
              f"Search `{name}` (TB 10621-2014 limits: ΔP/P̄ ≤ 0.6, car body ≤ 1.3 m/s²; "
-             f"tolerance {out['tolerance_mm']} mm, bound {out['max_amplitude_mm']} mm).", "",
-             *table(["kind", "pier", "speed", "length, m", "threshold, mm", "governing", "runs",
-                     "warnings"], rows), "",
+             f"tolerance {out['tolerance_mm']} mm, bound {out['max_amplitude_mm']} mm; strategy "
+             f"`{out.get('strategy', 'scan')}`"
+             + ("" if out.get("runs") is None else f"; {out['runs']} simulations in all") + ").",
+             "", *table(["kind", "pier", "speed", "length, m", "threshold, mm", "governing",
+                         "runs", "warnings"], rows), "",
+             "`runs`: the points each search evaluated (with `predict`, 0 mm and the bound, "
+             "then pairs around the crossing forecast from the runs' signals; a unit's 0 mm "
+             "run is shared by its searches).", "",
              "Seed: pier 6 at 350 km/h → 28 mm; thresholds fall with speed and rise with "
              "transition length."]
     if not full:
         lines += ["", "Only the 350 km/h pier-6 row is run by default; `--full` runs the whole "
-                  "grid (2 kinds × 3 speeds × 3 lengths, about 9 runs each) for the trends."]
+                  "grid (2 kinds × 3 speeds × 3 lengths, about 4 runs each) for the trends."]
     else:
         lines += ["", *threshold_trends(out["rows"], out["max_amplitude_mm"],
                                         out["tolerance_mm"]), "",
