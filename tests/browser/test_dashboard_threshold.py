@@ -19,13 +19,14 @@ pytestmark = [
     pytest.mark.parametrize("service", ["embedded"], indirect=True),
 ]
 
-SEARCH = {  # assumption: 12 m runs up to 10 mm (one coarse run per speed) keep it short
+SEARCH = {  # assumption: 12 m runs up to 10 mm (the scan: one coarse run per speed) keep it short
     "base": {"run": {"distance_m": 12.0}, "outputs": {"time_histories": False}},
     "speeds_kmh": [300, 350],
     "transition_lengths_m": [20],
     "settlements": [{"kind": "pier", "pier": 6}],
     "tolerance_mm": 5,
     "max_amplitude_mm": 10,
+    "strategy": "scan",
 }
 
 
@@ -37,6 +38,7 @@ def test_threshold_search_view(dashboard):
     page.fill("#json-text", json.dumps(SEARCH))
     page.click("#json-apply")
     assert page.input_value("[data-search-field='speeds_kmh']") == "300, 350"
+    assert page.input_value("[data-search-field='strategy']") == "scan"
     assert not page.is_checked("#ts-bending")
     page.click("#submit")
 

@@ -104,7 +104,7 @@ export class ScenarioForm {
   }
 
   get searchFields() {
-    return [...this.form.querySelectorAll("input[data-search-field]")];
+    return [...this.form.querySelectorAll("input[data-search-field], select[data-search-field]")];
   }
 
   changed(target) {
