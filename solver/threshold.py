@@ -340,9 +340,7 @@ class ThresholdSearch:
         assert zero is not None and bound is not None
         if not zero["safe"]:
             self._bracket, self._governing = (0.0, float(self.max_amplitude_mm)), zero["governing"]
-            self.warnings.append(f"limits exceeded without any settlement (0 mm, governed by "
-                                 f"{zero['governing']}): the unsettled line fails; threshold 0 mm")
-            self._phase = "done"
+            self._after_zero()
         elif bound["safe"]:
             self._none_below_bound()
         else:
@@ -702,12 +700,12 @@ def run_unit(unit: dict[str, Any], progress: Progress | None = None, *,
                                                   strict=True)]
 
         def evaluate_many(requests: list[Request]) -> list[Evaluation]:
-            distinct: dict[str, int] = {}
-            slot = [distinct.setdefault(_run_key(at(q)), len(distinct)) for q in requests]
-            first = {k: next(q for q, s in zip(requests, slot, strict=True) if s == k)
-                     for k in distinct.values()}
-            done = run_batch([at(first[k]) for k in range(len(distinct))])
-            return [done[k] for k in slot]
+            keys = [_run_key(at(q)) for q in requests]
+            first: dict[str, Request] = {}  # each distinct run, by its first request
+            for key, q in zip(keys, requests, strict=True):
+                first.setdefault(key, q)
+            done = dict(zip(first, run_batch([at(q) for q in first.values()]), strict=True))
+            return [done[key] for key in keys]
 
         def evaluate(i: int, amplitude_mm: float) -> Evaluation:
             return run_batch([at((i, amplitude_mm))])[0]
