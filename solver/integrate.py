@@ -35,6 +35,7 @@ import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
+from solver import kernels
 from solver.contact import ContactPath, hertz_force, hertz_stiffness
 from solver.errors import ConvergenceError, DivergenceError, InvalidModelError, SingularSystemError
 
@@ -43,6 +44,9 @@ NEWTON_TOL_M = 1e-14  # contact-compression step below which Newton has converge
 NEWTON_MAX_ITER = 40
 BLOCK_NODES = 32  # rail nodes whose K_eff^-1 columns are computed together (one multi-RHS solve)
 FLEX_CHUNK = 64  # time levels whose contact flexibilities are computed together (vectorised)
+# Entries of a row of K_eff^-1 below this fraction of its largest are skipped by the compiled
+# update (see _ContactCoupler.track_support): far below rounding of any displacement.
+ROW_DROP_RTOL = 1e-30
 # Batches of up to this many runs keep their state column-major and form the effective loads
 # one column at a time: scipy's block product (csr_matvecs) is slow for few columns, and the
 # column-major state needs no layout change around the solve. Default model (8352 DOFs),
@@ -268,6 +272,21 @@ class _ContactCoupler:
         self.column_solves = wheel.size
         self.m = path.n_contacts
         self._F, self._F0, self._F1 = np.zeros((0, self.m, self.m)), 0, 0
+        self.nz_idx, self.nz_cnt = np.zeros((0, 0), dtype=np.int32), np.zeros(0, dtype=np.int64)
+
+    def track_support(self) -> None:
+        """Keep, for every rail element's four buffered rows, the columns where they matter.
+
+        The rows of K_eff^-1 are local: K_eff = K + a0 M is dominated by the mass term
+        (a0 = 4 / dt^2), so a unit load at the rail moves only the DOFs within a few
+        decay lengths. On the default model a row holds about 450 entries above 1e-30 of
+        its largest of 8352. The compiled update touches only the union of those of an
+        element's four rows (ROW_DROP_RTOL), indexed at the element's first row; the rest
+        change u by less than 1e-30 of the update's largest term. Call before any block is
+        loaded.
+        """
+        self.nz_idx = np.zeros(self.buf.shape, dtype=np.int32)
+        self.nz_cnt = np.zeros(self.buf.shape[0], dtype=np.int64)
 
     def _solve(self, dofs: NDArray[np.int64]) -> NDArray[np.float64]:
         rhs = np.zeros((self.buf.shape[1], dofs.size))
@@ -278,16 +297,26 @@ class _ContactCoupler:
         nodes = np.arange(b * BLOCK_NODES, min((b + 1) * BLOCK_NODES + 1, self.rail_dofs.shape[0]))
         s = b % self.cap
         dofs = self.rail_dofs[nodes].ravel()
-        self.buf[s * self.slot_rows: s * self.slot_rows + dofs.size] = self._solve(dofs)
+        r0 = s * self.slot_rows
+        rows = self.buf[r0: r0 + dofs.size]
+        rows[...] = self._solve(dofs)
         self.column_solves += dofs.size
         self.owner[s] = b
+        if self.nz_cnt.size:
+            self.nz_cnt[r0: r0 + self.slot_rows] = 0
+            big = np.abs(rows) > ROW_DROP_RTOL * np.abs(rows).max(axis=1, keepdims=True)
+            for k in range(0, dofs.size - 3, 2):  # a rail element's four rows, from its first
+                cols = np.flatnonzero(big[k] | big[k + 1] | big[k + 2] | big[k + 3])
+                self.nz_idx[r0 + k, :cols.size] = cols
+                self.nz_cnt[r0 + k] = cols.size
 
-    def _chunk(self, s0: int) -> None:
+    def _chunk(self, s0: int, flexibility: bool = True) -> None:
         """Flexibilities of the time levels from ``s0`` on, computed together.
 
         Up to FLEX_CHUNK levels whose rail blocks all fit in the ring at once (their
         block range is at most ``cap``), so every block they need is loaded first and
-        stays resident while those levels are stepped.
+        stays resident while those levels are stepped. ``flexibility=False`` only loads
+        the blocks (the compiled step forms F itself) and marks the levels ready.
         """
         s1 = min(s0 + FLEX_CHUNK, self.block.shape[0])
         blocks = self.block[s0:s1]
@@ -297,6 +326,9 @@ class _ContactCoupler:
         needed = np.unique(self.block[s0:s1])
         for b in needed[self.owner[needed % self.cap] != needed]:
             self._load(int(b))
+        if not flexibility:
+            self._F0, self._F1 = s0, s1
+            return
         L, m = s1 - s0, self.m
         rail = self.buf[self.rows[s0:s1][:, :, None], self.rail_dofs_flat[s0:s1][:, None, :]]
         c = self.path.coeff[s0:s1, :, :4]  # (L, m, 4)
@@ -744,8 +776,26 @@ def _recorders(runs: list[RunInput], progress: Callable[[float], None] | None
     return out
 
 
+ENGINES = ("auto", "compiled", "numpy")
+
+
+def _divergence(status: int, t: float, step: int) -> Exception:
+    """The error of a non-zero status of :func:`solver.kernels.step_runs`."""
+    if status == kernels.NONFINITE:
+        return DivergenceError(f"non-finite state at t = {t:.6f} s (step {step})",
+                               time_s=t, step=step)
+    if status == kernels.RUNAWAY:
+        return DivergenceError(f"runaway displacement above {RUNAWAY_M} m at t = {t:.6f} s "
+                               f"(step {step})", time_s=t, step=step)
+    if status == kernels.SINGULAR:
+        return ConvergenceError(f"singular contact Jacobian at t = {t:.6f} s (step {step})")
+    return ConvergenceError(f"wheel-rail contact Newton did not converge at t = {t:.6f} s "
+                            f"(step {step})")
+
+
 def integrate_batch(runs: list[RunInput], progress: Callable[[float], None] | None = None,
-                    factor: Factor | None = None, method: str = "auto") -> list[History]:
+                    factor: Factor | None = None, method: str = "auto",
+                    engine: str = "auto") -> list[History]:
     """Fixed-factor Newmark of R runs stepped together with one factor of K_eff.
 
     Parameters
@@ -756,25 +806,122 @@ def integrate_batch(runs: list[RunInput], progress: Callable[[float], None] | No
         moving forces and recordings may differ per run.
     progress : fraction done, reported through the first run's recorder.
     factor : a factor of K_eff to reuse; ``method`` chooses one otherwise.
+    engine : ``compiled`` does all of a step but the solve in one numba call
+        (:mod:`solver.kernels`); ``numpy`` with numpy and scipy calls; ``auto`` takes the
+        compiled one when numba is installed, M and C are symmetric and the runs share
+        one recording (counters["engine"] says which ran).
 
     Returns
     -------
-    One :class:`History` per run, in order. Per step: the block of effective loads
-    (:class:`NewmarkCombos`: one sparse product, or one a column for batches of up to
-    PER_COLUMN_RUNS runs, whose state stays in the solve's column-major layout), one solve
-    with the (n, R) block, each run's own contact Newton vectorised over wheels and runs
-    with the shared flexibility F (m, m), and the rank-m update ``U -= Z P^T`` with Z (n, m)
-    the influence columns.
+    One :class:`History` per run, in order. Per step: the block of effective loads,
+    one solve with the (n, R) block, each run's own contact Newton with the shared
+    flexibility F (m, m), and the rank-m update ``U -= Z P^T`` with Z (n, m) the
+    influence columns. The numpy engine forms the loads with :class:`NewmarkCombos`
+    (one sparse product, or one a column for batches of up to PER_COLUMN_RUNS runs) and
+    vectorises the contact work over wheels and runs.
     """
+    if engine not in ENGINES:
+        raise InvalidModelError(f"unknown engine {engine!r}; one of {', '.join(ENGINES)}")
     if not runs:
         return []
     _check_batch(runs)
-    first, R = runs[0], len(runs)
-    n, path, steps = first.system.n_dof, first.contacts, first.n_steps
+    first = runs[0]
     if factor is None:
         factor = Factor(first.system.effective_stiffness(first.scheme, first.dt_s), method)
-    combos = NewmarkCombos(first, R)
     recs = _recorders(runs, progress)
+    coupler = None
+    if first.contacts is not None:
+        if first.rail_dofs is None:
+            raise InvalidModelError("rail_dofs are needed to couple contacts")
+        coupler = _ContactCoupler(factor, first.system.n_dof, first.rail_dofs, first.contacts)
+    op = None
+    if engine != "numpy" and kernels.AVAILABLE and len(recs) == 1 and (
+            coupler is None or isinstance(coupler.support, slice)):
+        op = kernels.LoadOperator.build(first.system.M, first.system.C, first.system.f_N)
+    if engine == "compiled" and op is None:
+        raise InvalidModelError("the compiled engine needs numba, symmetric M and C, one "
+                                "recording for all runs and the vehicle's DOFs in one block")
+    if op is not None:
+        if coupler is not None:
+            coupler.track_support()
+        return _integrate_compiled(runs, factor, recs[0], coupler, op)
+    return _integrate_numpy(runs, factor, recs, coupler)
+
+
+def _integrate_compiled(runs: list[RunInput], factor: Factor, rec: BatchRecorder,
+                        coupler: _ContactCoupler | None, op: kernels.LoadOperator
+                        ) -> list[History]:
+    """:func:`integrate_batch` with one compiled call a step besides the solve."""
+    first, R = runs[0], len(runs)
+    n, path, steps = first.system.n_dof, first.contacts, first.n_steps
+    a = first.scheme.coefficients(first.dt_s)
+    starts = [r.start() for r in runs]
+    u, v, acc = (np.stack([s[k] for s in starts], axis=1) for k in range(3))
+    dz = np.stack([s[3] for s in starts]) if path is not None else None
+    rec.store(0, u, acc[rec.rec.probe_dofs], dz)
+    w1 = np.ascontiguousarray((a[0] * u + a[2] * v + a[3] * acc).T)  # (R, n), as NewmarkCombos
+    w2 = np.ascontiguousarray((a[1] * u + a[4] * v + a[5] * acc).T)
+    r = op.apply(w1, w2, np.zeros((R, n)))
+    G = path.hertz_G if path is not None else 1.0
+    const = np.array([*a[:6], a[0] + a[2] * a[1] + a[3] * a[0], a[1] + a[4] * a[1] + a[5] * a[0],
+                      G**-1.5, NEWTON_TOL_M, RUNAWAY_M, 1e-6, NEWTON_MAX_ITER], dtype=float)
+    n_t = steps + 1
+    if path is not None and coupler is not None:
+        coeff, cdofs = path.coeff, path.dofs
+        irregularity = np.stack([run.contacts.irregularity_m for run in runs])  # (R, n_t, m)
+        rows, buf, wheel_rows = coupler.row0, coupler.buf, coupler.wheel_rows
+        wheel_index, wheel_col = coupler.wheel_index, coupler.wheel_col
+        nz_idx, nz_cnt, lo = coupler.nz_idx, coupler.nz_cnt, int(coupler.support.start)
+    else:
+        coeff, cdofs = np.zeros((n_t, 0, 5)), np.zeros((n_t, 0, 5), dtype=np.int64)
+        irregularity = np.zeros((R, n_t, 0))
+        rows = wheel_index = wheel_col = np.zeros((n_t, 0), dtype=np.int64)
+        buf, wheel_rows, lo = np.zeros((1, 1)), np.zeros((1, 0)), 0
+        nz_idx, nz_cnt = np.zeros((1, 1), dtype=np.int32), np.zeros(1, dtype=np.int64)
+    load = op.arrays
+    spec = rec.rec
+    newton = np.zeros(R, dtype=np.int64)
+    no_v, v_final = np.zeros((0, n)), np.zeros((R, n))
+    forces = [run.forces for run in runs]
+    moving = any(f is not None for f in forces)
+    clock, solve_s, solve, step_runs = time.perf_counter, 0.0, factor.solve, kernels.step_runs
+    fixed = (const, coeff, cdofs, irregularity, rows, buf, nz_idx, nz_cnt, wheel_rows, wheel_index,
+             wheel_col, lo, rec.dz, rec.wheel_u, newton, spec.probe_dofs, rec.pu, rec.pa,
+             spec.peak_dofs, rec.peak, spec.field_dofs, rec.fu, rec.every_field, 100)
+    ready = coupler._F1 if coupler is not None else steps + 1  # rail rows loaded up to here
+    for step in range(1, steps + 1):
+        if moving:
+            for j, f in enumerate(forces):
+                if f is not None:
+                    f.add_to(step, r[j])
+        t0 = clock()
+        u = solve(r[0])[None, :] if R == 1 else solve(r.T).T  # (R, n) C order
+        solve_s += clock() - t0
+        if step >= ready and coupler is not None:  # the rail rows the next levels need
+            coupler._chunk(step, flexibility=False)
+            ready = coupler._F1
+        status = step_runs(step, u, w1, w2, r, *fixed, v_final if step == steps else no_v, load)
+        if status:
+            raise _divergence(int(status), step * first.dt_s, step)
+        if rec.progress is not None and (step % rec.every == 0 or step == steps):
+            rec.progress(step / steps)
+    if steps == 0:
+        v_final = np.ascontiguousarray(v.T)
+    check_state(u, steps * first.dt_s, steps)
+    counters = {"steps": steps, "solves": steps, "factorizations": 1,
+                "column_solves": coupler.column_solves if coupler else 0, "dofs": n,
+                "factorization": factor.method, "solve_s": solve_s, "batch": R,
+                "engine": "compiled"}
+    return [rec.history(j, u[j].copy(), v_final[j].copy(),
+                        {**counters, "newton_iterations": int(newton[j])}) for j in range(R)]
+
+
+def _integrate_numpy(runs: list[RunInput], factor: Factor, recs: list[BatchRecorder],
+                     coupler: _ContactCoupler | None) -> list[History]:
+    """:func:`integrate_batch` with numpy and scipy calls (any recordings, any M and C)."""
+    first, R = runs[0], len(runs)
+    n, path, steps = first.system.n_dof, first.contacts, first.n_steps
+    combos = NewmarkCombos(first, R)
     probes = np.unique(np.concatenate([r.recording.probe_dofs for r in runs]))
     starts = [r.start() for r in runs]
     u, v, acc = (np.stack([s[k] for s in starts], axis=1) for k in range(3))
@@ -783,11 +930,8 @@ def integrate_batch(runs: list[RunInput], progress: Callable[[float], None] | No
     rows = [np.searchsorted(probes, rec.rec.probe_dofs) for rec in recs]
     for rec in recs:
         rec.store(0, u, acc[rec.rec.probe_dofs], dz)
-    coupler, newton, clock, solve_s = None, np.zeros(R, dtype=np.int64), time.perf_counter, 0.0
-    if path is not None:
-        if first.rail_dofs is None:
-            raise InvalidModelError("rail_dofs are needed to couple contacts")
-        coupler = _ContactCoupler(factor, n, first.rail_dofs, path)
+    newton, clock, solve_s = np.zeros(R, dtype=np.int64), time.perf_counter, 0.0
+    if coupler is not None and path is not None:
         irregularity = np.stack([r.contacts.irregularity_m for r in runs])  # (R, n_t, m)
         dz_1 = dz_2 = dz  # compressions one and two steps back
         Z = np.zeros((n, path.n_contacts), order="F")
@@ -808,7 +952,7 @@ def integrate_batch(runs: list[RunInput], progress: Callable[[float], None] | No
             np.copyto(u_rows, u)
             u = u_rows
         solve_s += clock() - t0
-        if coupler is not None:
+        if coupler is not None and path is not None:
             d0 = np.einsum("ik,ikr->ri", path.coeff[step], u[path.dofs[step]])
             d0 -= irregularity[:, step]
             check_state(d0, t, step)
@@ -829,7 +973,8 @@ def integrate_batch(runs: list[RunInput], progress: Callable[[float], None] | No
     check_state(u, steps * first.dt_s, steps)
     counters = {"steps": steps, "solves": steps, "factorizations": 1,
                 "column_solves": coupler.column_solves if coupler else 0, "dofs": n,
-                "factorization": factor.method, "solve_s": solve_s, "batch": R}
+                "factorization": factor.method, "solve_s": solve_s, "batch": R,
+                "engine": "numpy"}
     out: list[History | None] = [None] * R
     for rec in recs:
         cols = range(R) if rec.columns is None else rec.columns
@@ -840,10 +985,11 @@ def integrate_batch(runs: list[RunInput], progress: Callable[[float], None] | No
 
 
 def integrate_fast(run: RunInput, progress: Callable[[float], None] | None = None,
-                   factor: Factor | None = None, method: str = "auto") -> History:
+                   factor: Factor | None = None, method: str = "auto",
+                   engine: str = "auto") -> History:
     """Fixed-factor Newmark with low-rank Newton coupling of the wheel-rail contacts.
 
     ``factor`` may be passed in to reuse one factorisation of K_eff over runs
     that share the model and the time step; a batch of one of :func:`integrate_batch`.
     """
-    return integrate_batch([run], progress, factor, method)[0]
+    return integrate_batch([run], progress, factor, method, engine)[0]
