@@ -6,10 +6,10 @@ one invocation so ratios are comparable; the machine is shared, so absolute time
 
 Sections: linear-algebra candidates on the default model's K_eff; batched vs one-at-a-time
 stepping for 1, 2, 4, 8, 16 runs; DOF*steps/s of the default coupled run and its per-step time
-over one bare solve pair; threshold searches on 1 and 2 worker processes, and with the two
-search strategies; with ``--map``, the seed's whole threshold map measured on 2 processes (else
-the last such measurement, with its date); peak memory of a worker running the default model
-and a batch of 16.
+over one bare solve pair, with the compiled and the numpy engine of the integrator; threshold
+searches on 1 and 2 worker processes, and with the two search strategies; with ``--map``, the
+seed's whole threshold map measured on 2 processes (else the last such measurement, with its
+date); peak memory of a worker running the default model and a batch of 16.
 """
 
 from __future__ import annotations
@@ -36,6 +36,7 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 from bench_dynamics import per_call_s  # noqa: E402
 
+from solver import kernels  # noqa: E402
 from solver.batch import plan_groups, simulate_batch  # noqa: E402
 from solver.integrate import (  # noqa: E402
     NEWMARK,
@@ -123,33 +124,49 @@ def batching(setup, sizes: tuple[int, ...], repeats: int) -> list[dict]:
     return out
 
 
-def throughput(setup, repeats: int) -> dict:
-    """DOF*steps/s of one coupled run and its per-step time over one bare solve pair."""
+def throughput(setup, repeats: int, rounds: int = 2) -> dict:
+    """DOF*steps/s of one coupled run and its per-step time over one bare solve pair.
+
+    Both engines of the integrator run the same run with the same factor, interleaved with
+    the bare solve pair and with each engine's floor (its effective-load product and the
+    solve, called back to back), best of ``rounds`` (the machine is shared).
+    """
     factor = Factor(_k_eff(setup))
     run = run_input(setup.model, setup.profile, setup.geometry, "average_acceleration", 0)
-    b = np.random.default_rng(1).normal(size=setup.model.system.n_dof)
+    system, n = setup.model.system, setup.model.system.n_dof
+    b = np.random.default_rng(1).normal(size=n)
     combos = NewmarkCombos(run, 1)
-    combos.w[:-1, 0] = np.random.default_rng(2).normal(size=2 * combos.n)
-
-    def floor() -> None:  # what any Newmark step must do: the load product and the solve
-        factor.solve(combos.rhs())
-
-    hist, bare, least = None, np.inf, np.inf
-    for _ in range(2):  # interleaved, best of two: the machine is shared
-        h = integrate_fast(run, factor=factor)
-        if hist is None or h.counters["wall_s"] < hist.counters["wall_s"]:
-            hist = h
+    combos.w[:-1, 0] = np.random.default_rng(2).normal(size=2 * n)
+    op = kernels.LoadOperator.build(system.M, system.C, system.f_N)
+    w1, w2 = combos.w1.T.copy(), combos.w2.T.copy()
+    out = np.zeros((1, n))
+    floors = {"compiled": lambda: factor.solve(op.apply(w1, w2, out)[0]),
+              "numpy": lambda: factor.solve(combos.rhs())}
+    best: dict[str, Any] = {}
+    bare = np.inf
+    for _ in range(rounds):
+        for engine in ("compiled", "numpy"):
+            h = integrate_fast(run, factor=factor, engine=engine)
+            if engine not in best or h.counters["wall_s"] < best[engine][0].counters["wall_s"]:
+                best[engine] = (h, best.get(engine, (None, np.inf))[1])
+            best[engine] = (best[engine][0],
+                            min(best[engine][1], per_call_s(floors[engine], repeats)))
         bare = min(bare, per_call_s(lambda: factor.solve(b), repeats))
-        least = min(least, per_call_s(floor, repeats))
-    n, steps = setup.model.system.n_dof, run.n_steps
-    per_step = float(hist.counters["wall_s"]) / steps
-    return {"dofs": n, "steps": steps, "factorization": factor.method,
+    steps = run.n_steps
+    engines = {}
+    for engine, (h, floor) in best.items():
+        per_step = float(h.counters["wall_s"]) / steps
+        engines[engine] = {
             "per_step_ms": 1e3 * per_step,
-            "dof_steps_per_s": n * steps / float(hist.counters["wall_s"]),
-            "bare_solve_ms": 1e3 * bare, "ratio_bare": per_step / bare,
-            "floor_ms": 1e3 * least, "ratio_floor": least / bare, "mc_nnz": combos.MCf.nnz,
-            "in_run_solve_ms": 1e3 * float(hist.counters["solve_s"]) / steps,
-            "newton_per_step": hist.counters["newton_iterations"] / steps}
+            "dof_steps_per_s": n * steps / float(h.counters["wall_s"]),
+            "ratio_bare": per_step / bare, "floor_ms": 1e3 * floor, "ratio_floor": floor / bare,
+            "in_run_solve_ms": 1e3 * float(h.counters["solve_s"]) / steps,
+            "newton_per_step": h.counters["newton_iterations"] / steps}
+    forces = [best[e][0].contact_force_N for e in ("compiled", "numpy")]
+    return {"dofs": n, "steps": steps, "factorization": factor.method,
+            "bare_solve_ms": 1e3 * bare, "engines": engines, **engines["compiled"],
+            "mc_nnz": combos.MCf.nnz, "op_entries": op.entries,
+            "same_forces": float(np.max(np.abs(forces[0] - forces[1])) / np.max(np.abs(forces[1])))}
 
 
 def _threshold_scenario(kind: str, speed_kmh: float, length_m: float, amplitude_mm: float,
@@ -324,18 +341,25 @@ def write(res: dict, args) -> str:
         lines.append(f"| {r['runs']} | {r['batched_ms']:.3f} | {r['single_ms']:.3f} | "
                      f"{r['speedup']:.2f} |")
     t = res["throughput"]
-    lines += ["", "## Default coupled run", "",
-              f"- {t['dofs']} DOFs x {t['steps']} steps, factor {t['factorization']}: "
-              f"{t['per_step_ms']:.3f} ms/step, **{t['dof_steps_per_s'] / 1e6:.2f} M DOF*steps/s** "
-              "(target >= 10)",
-              f"- per step / one bare solve pair ({t['bare_solve_ms']:.3f} ms): "
-              f"**{t['ratio_bare']:.2f}** (target <= 1.5); the run's own solves "
-              f"{t['in_run_solve_ms']:.3f} ms/step; {t['newton_per_step']:.2f} Newton "
-              "iterations per step",
-              f"- the floor of any step of this model, the effective-load product with [M C f] "
-              f"({t.get('mc_nnz', 0)} entries, consistent mass) plus the solve pair: "
-              f"{t['floor_ms']:.3f} ms, **{t['ratio_floor']:.2f}x** the bare solve pair; the "
-              "contacts, the state update and recording add the rest", ""]
+    e = t["engines"]
+    lines += ["", f"## Default coupled run ({t['dofs']} DOFs x {t['steps']} steps, the default "
+              f"scenario's whole passage, factor {t['factorization']})", "",
+              "| engine | ms/step | M DOF*steps/s (target >= 10) | per step / bare solve pair "
+              "(target <= 1.5) | the run's own solves ms/step | floor: load product + solve, "
+              "x bare |", "| --- | --- | --- | --- | --- | --- |"]
+    for name in ("compiled", "numpy"):
+        r = e[name]
+        lines.append(f"| {name} | {r['per_step_ms']:.3f} | {r['dof_steps_per_s'] / 1e6:.2f} | "
+                     f"{r['ratio_bare']:.2f} | {r['in_run_solve_ms']:.3f} | "
+                     f"{r['ratio_floor']:.2f} |")
+    lines += ["", f"- one bare solve pair: {t['bare_solve_ms']:.3f} ms; compiled vs numpy "
+              f"engine: **{e['numpy']['per_step_ms'] / e['compiled']['per_step_ms']:.2f}x** "
+              f"faster a step; contact forces equal to {t['same_forces']:.1e} of their peak; "
+              f"{e['compiled']['newton_per_step']:.2f} Newton iterations per step",
+              f"- the floor is each engine's effective-load product called back to back with the "
+              f"solve pair: scipy's [M C f] ({t['mc_nnz']} entries, consistent mass) for numpy, "
+              f"the symmetric split product ({t['op_entries']} stored values) for compiled; the "
+              "contacts, the rank-m update, the Newmark update and recording add the rest", ""]
     c, rz, sc = res["coarse"], res["realisations"], res["scaling"]
     lines += ["## Threshold map of the seed (pier 6 and bending; 250/300/350 km/h; 20/30/40 m; "
               "0.5 mm)", ""]
@@ -425,7 +449,7 @@ def main() -> None:
     print("linear algebra done", flush=True)
     res["batching"] = batching(setup, (1, 2, 4, 8, 16), 3)
     print("batching done", flush=True)
-    res["throughput"] = throughput(_default_setup(30.0 if quick else 120.0), 100)
+    res["throughput"] = throughput(prepare_run(scenario_from_dict({})), 100, 2 if quick else 3)
     print("throughput done", flush=True)
     res["coarse"] = coarse_groups()
     res["realisations"] = coarse_scan({"start_m": 150.0, "distance_m": 12.0 if quick else 40.0})

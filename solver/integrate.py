@@ -871,7 +871,8 @@ def _integrate_compiled(runs: list[RunInput], factor: Factor, rec: BatchRecorder
         irregularity = np.stack([run.contacts.irregularity_m for run in runs])  # (R, n_t, m)
         rows, buf, wheel_rows = coupler.row0, coupler.buf, coupler.wheel_rows
         wheel_index, wheel_col = coupler.wheel_index, coupler.wheel_col
-        nz_idx, nz_cnt, lo = coupler.nz_idx, coupler.nz_cnt, int(coupler.support.start)
+        nz_idx, nz_cnt = coupler.nz_idx, coupler.nz_cnt
+        lo = int(coupler.support.start)  # type: ignore[attr-defined]  # a slice here
     else:
         coeff, cdofs = np.zeros((n_t, 0, 5)), np.zeros((n_t, 0, 5), dtype=np.int64)
         irregularity = np.zeros((R, n_t, 0))

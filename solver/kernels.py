@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 try:
     import numba
 except ImportError:  # pragma: no cover - numba is a dependency; the numpy path remains
-    numba = None
+    numba = None  # type: ignore[assignment]
 
 AVAILABLE = numba is not None
 # Status codes of step_runs (0: the step went through).
@@ -252,13 +252,13 @@ def step_runs(step, u, w1, w2, out, const, coeff, cdofs, irr, rows, buf, nz_idx,
     u (R, n): on entry ``K_eff^-1 r`` of every run, on exit the new displacement.
     w1, w2 (R, n): Newmark's combinations, advanced in place; out (R, n): the next load.
     const: the values named by CONSTANTS, in that order. coeff, cdofs (n_t, m, 5) and
-    irr (R, n_t, m): the contact forms. The contact coupler's rows of K_eff^-1: rail rows
-    ``buf[rows[step, i] + k]`` (k < 4) with their non-negligible columns ``nz_idx[b,
-    :nz_cnt[b]]`` at ``b = rows[step, i]``, the wheels' block ``wheel_rows[wheel_index[step, i]]`` over columns
-    ``lo ..`` (``wheel_col`` within it). dz_rec, wheel_u_rec (n_t, R, m), pu, pa
-    (n_t, R, n_probe), peak (R, k), fu (n_field, R, k'): the recording, written at ``step``
-    (dz_rec's earlier levels give the predictor). v_out (R, n) gets the velocity unless it
-    has no rows. ``load``: :attr:`LoadOperator.arrays`.
+    irr (R, n_t, m): the contact forms. The coupler's rows of K_eff^-1 for contact i at
+    this level: rail rows ``buf[b + k]`` (k < 4, ``b = rows[step, i]``) on the columns
+    ``nz_idx[b, :nz_cnt[b]]``, and the wheels' block ``wheel_rows[wheel_index[step, i]]``
+    on the columns from ``lo`` on (``wheel_col`` within it). dz_rec, wheel_u_rec
+    (n_t, R, m), pu, pa (n_t, R, n_probe), peak (R, k), fu (n_field, R, k'): the
+    recording, written at ``step`` (dz_rec's earlier levels give the predictor). v_out
+    (R, n) gets the velocity unless it has no rows. ``load``: :attr:`LoadOperator.arrays`.
     After a non-zero status the arrays are partly updated: the caller raises.
     """
     a0, a1, a2, a3, a4, a5 = const[0], const[1], const[2], const[3], const[4], const[5]

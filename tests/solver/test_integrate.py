@@ -150,7 +150,11 @@ def _wheel_on_rail(irregularity: np.ndarray) -> RunInput:
     return RunInput(system, 1e-4, n_steps, u0, np.zeros(n), contacts=path, rail_dofs=beam.rail.dofs)
 
 
-@pytest.mark.parametrize("integrate", [integrate_fast, integrate_reference])
+def _numpy_engine(run):
+    return integrate_fast(run, engine="numpy")
+
+
+@pytest.mark.parametrize("integrate", [integrate_fast, _numpy_engine, integrate_reference])
 def test_non_finite_state_stops_with_time_and_step(integrate):
     irr = np.zeros(201)
     irr[137:] = np.nan
@@ -160,11 +164,12 @@ def test_non_finite_state_stops_with_time_and_step(integrate):
     assert err.value.time_s == pytest.approx(137e-4)
 
 
-def test_runaway_displacement_stops_with_time_and_step():
+@pytest.mark.parametrize("engine", ["compiled", "numpy"])
+def test_runaway_displacement_stops_with_time_and_step(engine):
     irr = np.zeros(201)
     irr[150:] = 2.0  # a 2 m step: the wheel would have to fall two metres
-    with pytest.raises(DivergenceError) as err:
-        integrate_fast(_wheel_on_rail(irr))
+    with pytest.raises(DivergenceError, match="runaway displacement above 1.0 m") as err:
+        integrate_fast(_wheel_on_rail(irr), engine=engine)
     assert 150 <= err.value.step <= 200
 
 
