@@ -281,12 +281,13 @@ class _ContactCoupler:
         (a0 = 4 / dt^2), so a unit load at the rail moves only the DOFs within a few
         decay lengths. On the default model a row holds about 450 entries above 1e-30 of
         its largest of 8352. The compiled update touches only the union of those of an
-        element's four rows (ROW_DROP_RTOL), indexed at the element's first row; the rest
+        element's four rows (ROW_DROP_RTOL), kept at half the element's first row; the rest
         change u by less than 1e-30 of the update's largest term. Call before any block is
         loaded.
         """
-        self.nz_idx = np.zeros(self.buf.shape, dtype=np.int32)
-        self.nz_cnt = np.zeros(self.buf.shape[0], dtype=np.int64)
+        rows, n = self.buf.shape
+        self.nz_idx = np.zeros((rows // 2, n), dtype=np.uint16 if n < 2**16 else np.int64)
+        self.nz_cnt = np.zeros(rows // 2, dtype=np.int64)
 
     def _solve(self, dofs: NDArray[np.int64]) -> NDArray[np.float64]:
         rhs = np.zeros((self.buf.shape[1], dofs.size))
@@ -302,13 +303,10 @@ class _ContactCoupler:
         rows[...] = self._solve(dofs)
         self.column_solves += dofs.size
         self.owner[s] = b
-        if self.nz_cnt.size:
-            self.nz_cnt[r0: r0 + self.slot_rows] = 0
-            big = np.abs(rows) > ROW_DROP_RTOL * np.abs(rows).max(axis=1, keepdims=True)
-            for k in range(0, dofs.size - 3, 2):  # a rail element's four rows, from its first
-                cols = np.flatnonzero(big[k] | big[k + 1] | big[k + 2] | big[k + 3])
-                self.nz_idx[r0 + k, :cols.size] = cols
-                self.nz_cnt[r0 + k] = cols.size
+        if self.nz_cnt.size:  # element e of the slot: rows r0 + 2e .. + 3, entry r0 // 2 + e
+            e0, e1 = r0 // 2, (r0 + self.slot_rows) // 2
+            kernels.element_support(self.buf[r0: r0 + self.slot_rows], dofs.size, ROW_DROP_RTOL,
+                                    self.nz_idx[e0:e1], self.nz_cnt[e0:e1])
 
     def _chunk(self, s0: int, flexibility: bool = True) -> None:
         """Flexibilities of the time levels from ``s0`` on, computed together.
@@ -316,9 +314,10 @@ class _ContactCoupler:
         Up to FLEX_CHUNK levels whose rail blocks all fit in the ring at once (their
         block range is at most ``cap``), so every block they need is loaded first and
         stays resident while those levels are stepped. ``flexibility=False`` only loads
-        the blocks (the compiled step forms F itself) and marks the levels ready.
+        the blocks (the compiled step forms F itself) and marks ready up to 16 times as
+        many levels, as far as the ring holds their blocks.
         """
-        s1 = min(s0 + FLEX_CHUNK, self.block.shape[0])
+        s1 = min(s0 + FLEX_CHUNK * (1 if flexibility else 16), self.block.shape[0])
         blocks = self.block[s0:s1]
         span = (np.maximum.accumulate(blocks.max(axis=1))
                 - np.minimum.accumulate(blocks.min(axis=1)) + 1)
@@ -878,7 +877,7 @@ def _integrate_compiled(runs: list[RunInput], factor: Factor, rec: BatchRecorder
         irregularity = np.zeros((R, n_t, 0))
         rows = wheel_index = wheel_col = np.zeros((n_t, 0), dtype=np.int64)
         buf, wheel_rows, lo = np.zeros((1, 1)), np.zeros((1, 0)), 0
-        nz_idx, nz_cnt = np.zeros((1, 1), dtype=np.int32), np.zeros(1, dtype=np.int64)
+        nz_idx, nz_cnt = np.zeros((1, 1), dtype=np.uint16), np.zeros(1, dtype=np.int64)
     load = op.arrays
     spec = rec.rec
     newton = np.zeros(R, dtype=np.int64)

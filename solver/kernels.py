@@ -9,17 +9,18 @@ reads every entry of ``[M C]`` with its own index). Here it is one compiled call
 a step, after the solve:
 
 - :class:`LoadOperator`: ``M`` and ``C`` are symmetric and share one pattern (that
-  of ``K``), so the product reads the strict upper triangle once with both values
-  and scatters each entry to its mirror too: a third of the index reads of
-  ``[M C]`` and half the values (1.6x faster on the default model than scipy's
-  product of ``[M C f]``, bench/RESULTS.md). Indices are unsigned, so no
-  negative-index wraparound test sits in the inner loop.
+  of ``K``), so the product reads the strict lower triangle once, both values where
+  M is not zero and C's alone elsewhere, and adds each entry to its mirror too:
+  about half the stored values of ``[M C]``, each index read once for both. One
+  pass forms the load and, in the step, Newmark's update of the state with it.
+  Indices are unsigned (16-bit up to 65 535 DOFs), so no negative-index
+  wraparound test sits in the inner loop.
 - :func:`step_runs`: per run, the free compressions ``d0 = c . u* - r`` (with the
   same divergence tests as :func:`solver.integrate.check_state`), the quadratic
   predictor, Newton with backtracking on ``dz + F P(dz) = d0`` (m x m, Gaussian
   elimination with partial pivoting), the update with the rows of ``K_eff^-1``
-  held by the contact coupler, the recording, Newmark's update of ``w1, w2`` and
-  the next effective load.
+  held by the contact coupler (only their non-negligible columns), the recording,
+  then Newmark's update of ``w1, w2`` and the next effective load in one pass.
 
 The arithmetic is that of the numpy path in the same order where it matters;
 results agree with it to rounding (tests/solver/test_kernels.py). numba compiles
@@ -56,7 +57,7 @@ def _jit(fn):  # type: ignore[no-untyped-def]
 
 @dataclass(frozen=True, slots=True)
 class LoadOperator:
-    """``f + M w1 + C w2`` for symmetric M, C from the strict upper triangle of their pattern.
+    """``f + M w1 + C w2`` for symmetric M, C from the strict lower triangle of their pattern.
 
     The triangle is split in two CSR parts with the same rows: ``both`` where M is not
     zero (its values in ``m_both`` and ``c_both``) and ``c_only`` where only C is (the
@@ -87,8 +88,8 @@ class LoadOperator:
                 return None
         if M.nnz + C.nnz >= 2**32:  # pragma: no cover - far beyond any model here
             return None
-        Ms = sp.csr_array(sp.triu((M + M.T) * 0.5, k=1, format="csr"))
-        Cs = sp.csr_array(sp.triu((C + C.T) * 0.5, k=1, format="csr"))
+        Ms = sp.csr_array(sp.tril((M + M.T) * 0.5, k=-1, format="csr"))
+        Cs = sp.csr_array(sp.tril((C + C.T) * 0.5, k=-1, format="csr"))
         pattern = sp.csr_array(abs(Ms) + abs(Cs))
         pattern.eliminate_zeros()
         pattern.sort_indices()
@@ -129,16 +130,27 @@ class LoadOperator:
 
 
 @_jit
-def _load_run(op, w1, w2, out):  # type: ignore[no-untyped-def]
-    """out = f + M w1 + C w2 for one run (``op``: :attr:`LoadOperator.arrays`)."""
+def _load_run(op, w1, w2, out, advance, u, coef):  # type: ignore[no-untyped-def]
+    """out = f + M w1 + C w2 for one run (``op``: :attr:`LoadOperator.arrays`), one pass.
+
+    Row i takes its stored entries (i, j < i) as they are and, mirrored, adds them to the
+    rows j already formed, so each row is final once passed. With ``advance`` the pass
+    first moves ``w1[i], w2[i]`` to the new time level from ``u[i]`` (Newmark; ``coef`` =
+    a2, a3, a4, a5, c1, c2), which only rows j <= i have needed by then.
+    """
     ap, ai, am, ac, bp, bi, bc, md, cd, f = op
-    n = w1.size
-    for i in range(n):
-        out[i] = f[i] + md[i] * w1[i] + cd[i] * w2[i]
-    for i in range(n):  # each stored entry (i, j > i) acts on row i and, mirrored, on row j
-        acc = 0.0
+    a2, a3, a4, a5, c1, c2 = coef[0], coef[1], coef[2], coef[3], coef[4], coef[5]
+    for i in range(w1.size):
+        if advance:  # w1' = c1 u' - a2 w2 - a3 w1, w2' = c2 u' - a4 w2 - a5 w1
+            old2 = w2[i]
+            new2 = old2 * -a4
+            if a5 != 0.0:
+                new2 -= w1[i] * a5
+            w2[i] = new2 + u[i] * c2
+            w1[i] = w1[i] * -a3 - old2 * a2 + u[i] * c1
         x1 = w1[i]
         x2 = w2[i]
+        acc = f[i] + md[i] * x1 + cd[i] * x2
         for p in range(ap[i], ap[i + 1]):
             j = ai[p]
             acc += am[p] * w1[j] + ac[p] * w2[j]
@@ -147,14 +159,41 @@ def _load_run(op, w1, w2, out):  # type: ignore[no-untyped-def]
             j = bi[p]
             acc += bc[p] * w2[j]
             out[j] += bc[p] * x2
-        out[i] += acc
+        out[i] = acc
 
 
 @_jit
 def effective_load(op, w1, w2, out):  # type: ignore[no-untyped-def]
     """out[r] = f + M w1[r] + C w2[r] for every run r (arrays (R, n), C order)."""
+    none = np.zeros(0)
     for r in range(w1.shape[0]):
-        _load_run(op, w1[r], w2[r], out[r])
+        _load_run(op, w1[r], w2[r], out[r], False, none, none)
+
+
+@_jit
+def element_support(rows, count, rtol, idx, cnt):  # type: ignore[no-untyped-def]
+    """Columns where a rail element's four rows of K_eff^-1 exceed ``rtol`` of their largest.
+
+    rows (k, n): a block's rows, ``count`` of them filled, two a node, so element e
+    (from node e) has rows 2e .. 2e + 3; its columns go to ``idx[e, :cnt[e]]``.
+    """
+    n = rows.shape[1]
+    thr = np.empty(count)
+    for r in range(count):
+        big = 0.0
+        for c in range(n):
+            big = max(big, abs(rows[r, c]))
+        thr[r] = rtol * big
+    cnt[:] = 0
+    for e in range(0, (count - 2) // 2):
+        k = 0
+        b = 2 * e
+        for c in range(n):
+            if (abs(rows[b, c]) > thr[b] or abs(rows[b + 1, c]) > thr[b + 1]
+                    or abs(rows[b + 2, c]) > thr[b + 2] or abs(rows[b + 3, c]) > thr[b + 3]):
+                idx[e, k] = c
+                k += 1
+        cnt[e] = k
 
 
 @_jit
@@ -253,18 +292,18 @@ def step_runs(step, u, w1, w2, out, const, coeff, cdofs, irr, rows, buf, nz_idx,
     w1, w2 (R, n): Newmark's combinations, advanced in place; out (R, n): the next load.
     const: the values named by CONSTANTS, in that order. coeff, cdofs (n_t, m, 5) and
     irr (R, n_t, m): the contact forms. The coupler's rows of K_eff^-1 for contact i at
-    this level: rail rows ``buf[b + k]`` (k < 4, ``b = rows[step, i]``) on the columns
-    ``nz_idx[b, :nz_cnt[b]]``, and the wheels' block ``wheel_rows[wheel_index[step, i]]``
-    on the columns from ``lo`` on (``wheel_col`` within it). dz_rec, wheel_u_rec
-    (n_t, R, m), pu, pa (n_t, R, n_probe), peak (R, k), fu (n_field, R, k'): the
-    recording, written at ``step`` (dz_rec's earlier levels give the predictor). v_out
-    (R, n) gets the velocity unless it has no rows. ``load``: :attr:`LoadOperator.arrays`.
+    this level: rail rows ``buf[b + k]`` (k < 4, ``b = rows[step, i]``, even) on the
+    columns ``nz_idx[b // 2, :nz_cnt[b // 2]]``, and the wheels' block
+    ``wheel_rows[wheel_index[step, i]]`` on the columns from ``lo`` on (``wheel_col``
+    within it). dz_rec, wheel_u_rec (n_t, R, m), pu, pa (n_t, R, n_probe), peak (R, k),
+    fu (n_field, R, k'): the recording, written at ``step`` (dz_rec's earlier levels give
+    the predictor). v_out (R, n) gets the velocity unless it has no rows. ``load``:
+    :attr:`LoadOperator.arrays`.
     After a non-zero status the arrays are partly updated: the caller raises.
     """
-    a0, a1, a2, a3, a4, a5 = const[0], const[1], const[2], const[3], const[4], const[5]
-    c1, c2, gm, tol, runaway, lam_min = const[6], const[7], const[8], const[9], const[10], \
-        const[11]
-    max_iter = int(const[12])
+    a0, a1, coef = const[0], const[1], const[2:8].copy()  # coef: a2, a3, a4, a5, c1, c2
+    gm, tol, runaway, lam_min, max_iter = const[8], const[9], const[10], const[11], \
+        int(const[12])
     kfac = 1.5 * gm
     R, n = u.shape
     m = coeff.shape[1]
@@ -314,9 +353,9 @@ def step_runs(step, u, w1, w2, out, const, coeff, cdofs, irr, rows, buf, nz_idx,
                 scale[i, k] = force[i] * coeff[step, i, k]
         for i in range(m):  # u -= sum_i P_i K_eff^-1 c_i^T: a contact's four rail rows on
             b = rows[step, i]  # their non-negligible columns, then the wheels' block
-            r0, r1, r2, r3, cols = buf[b], buf[b + 1], buf[b + 2], buf[b + 3], nz_idx[b]
+            r0, r1, r2, r3, cols = buf[b], buf[b + 1], buf[b + 2], buf[b + 3], nz_idx[b // 2]
             s0, s1, s2, s3 = scale[i, 0], scale[i, 1], scale[i, 2], scale[i, 3]
-            for q in range(nz_cnt[b]):
+            for q in range(nz_cnt[b // 2]):
                 c = cols[q]
                 ur[c] -= s0 * r0[c] + s1 * r1[c] + s2 * r2[c] + s3 * r3[c]
         if m:
@@ -348,12 +387,5 @@ def step_runs(step, u, w1, w2, out, const, coeff, cdofs, irr, rows, buf, nz_idx,
             vr = v_out[r]
             for k in range(n):
                 vr[k] = a1 * ur[k] - w2r[k]
-        for k in range(n):  # Newmark: w1' = c1 u' - a2 w2 - a3 w1, w2' = c2 u' - a4 w2 - a5 w1
-            old2 = w2r[k]
-            new2 = old2 * -a4
-            if a5 != 0.0:
-                new2 -= w1r[k] * a5
-            w2r[k] = new2 + ur[k] * c2
-            w1r[k] = w1r[k] * -a3 - old2 * a2 + ur[k] * c1
-        _load_run(load, w1r, w2r, out[r])
+        _load_run(load, w1r, w2r, out[r], True, ur, coef)  # Newmark's update, next load
     return 0

@@ -133,7 +133,7 @@ def test_rows_of_the_inverse_are_local_and_only_negligible_entries_are_skipped(s
     coupler._chunk(0, flexibility=False)
     b = int(coupler.row0[0, 0])  # the first contact's element rows
     rows = coupler.buf[b:b + 4]
-    kept = coupler.nz_idx[b, :coupler.nz_cnt[b]]
+    kept = coupler.nz_idx[b // 2, :coupler.nz_cnt[b // 2]]
     skipped = np.setdiff1d(np.arange(rows.shape[1]), kept)
     assert 0 < kept.size < rows.shape[1] / 5  # local: most of the model is untouched
     assert np.max(np.abs(rows[:, skipped])) <= ROW_DROP_RTOL * np.max(np.abs(rows))
