@@ -49,6 +49,20 @@ CONSTANTS = ("a0", "a1", "a2", "a3", "a4", "a5", "c1", "c2", "hertz", "newton_to
              "runaway", "line_search_min", "newton_max_iter")
 
 
+def warm_up() -> None:
+    """Compile the kernels for the types of a real run and leave them in numba's cache.
+
+    A short coupled run of the default model (4 m). Images run it at build time, so the
+    service's processes load machine code instead of compiling (a few seconds each);
+    ``NUMBA_CACHE_DIR`` chooses where the cache lives.
+    """
+    from solver.scenario import scenario_from_dict  # here: solver.simulate imports this module
+    from solver.simulate import simulate
+
+    simulate(scenario_from_dict({"run": {"start_m": 20.0, "distance_m": 4.0},
+                                 "outputs": {"time_histories": False}}))
+
+
 def _jit(fn):  # type: ignore[no-untyped-def]
     if numba is None:  # pragma: no cover
         return fn
