@@ -179,9 +179,9 @@ def _load_run(op, w1, w2, out, advance, u, coef):  # type: ignore[no-untyped-def
 @_jit
 def effective_load(op, w1, w2, out):  # type: ignore[no-untyped-def]
     """out[r] = f + M w1[r] + C w2[r] for every run r (arrays (R, n), C order)."""
-    none = np.zeros(0)
+    no_u, no_coef = np.zeros(0), np.zeros(6)  # not read without ``advance``
     for r in range(w1.shape[0]):
-        _load_run(op, w1[r], w2[r], out[r], False, none, none)
+        _load_run(op, w1[r], w2[r], out[r], False, no_u, no_coef)
 
 
 @_jit
