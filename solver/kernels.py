@@ -109,8 +109,11 @@ class LoadOperator:
         pattern.sort_indices()
         rows = np.repeat(np.arange(n), np.diff(pattern.indptr))
         cols = pattern.indices
-        m_vals = np.asarray(Ms[rows, cols], dtype=float).ravel()
-        c_vals = np.asarray(Cs[rows, cols], dtype=float).ravel()
+        if cols.size:
+            m_vals = np.asarray(Ms[rows, cols], dtype=float).ravel()
+            c_vals = np.asarray(Cs[rows, cols], dtype=float).ravel()
+        else:  # no off-diagonal entries (the fancy index would not give a flat array)
+            m_vals = c_vals = np.zeros(0)
         index = np.uint16 if n <= 2**16 - 1 else np.uint32
 
         def part(mask: NDArray[np.bool_]) -> tuple[NDArray, NDArray]:

@@ -62,6 +62,18 @@ def test_load_operator_equals_the_scipy_product(setup):
     assert op.both_idx.dtype == np.uint16  # 16-bit indices: the model has < 65 536 DOFs
 
 
+@pytest.mark.parametrize("offdiagonal", [True, False])
+def test_load_operator_of_small_matrices(offdiagonal):
+    rng = np.random.default_rng(5)
+    A = rng.normal(size=(5, 5)) if offdiagonal else np.diag(rng.normal(size=5))
+    M, C = sp.csr_array(A + A.T + 10 * np.eye(5)), sp.csr_array(np.diag(np.arange(1.0, 6.0)))
+    f = rng.normal(size=5)
+    op = kernels.LoadOperator.build(M, C, f)
+    w1, w2 = rng.normal(size=(2, 5)), rng.normal(size=(2, 5))
+    want = (f[:, None] + M @ w1.T + C @ w2.T).T
+    np.testing.assert_allclose(op.apply(w1, w2, np.zeros((2, 5))), want, rtol=1e-13, atol=1e-13)
+
+
 def test_asymmetric_damping_keeps_the_numpy_engine(setup):
     S = setup.model.system
     C = sp.lil_array(S.C)
