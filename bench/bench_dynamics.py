@@ -24,6 +24,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from solver.errors import InvalidModelError
 from solver.integrate import NEWMARK, Factor
 from solver.scenario import Scenario, scenario_from_dict
 from solver.simulate import RunGeometry, prepare_run, run_dynamics
@@ -41,9 +42,12 @@ def factor_candidates(A, repeats: int = 200) -> dict[str, dict[str, float]]:
     """Factor time, stored entries and one-RHS solve time of each factorisation."""
     b = np.random.default_rng(0).normal(size=A.shape[0])
     out = {}
-    for method in ("banded", "splu"):
+    for method in ("cholmod", "banded", "splu"):
         t0 = time.perf_counter()
-        f = Factor(A, method)
+        try:
+            f = Factor(A, method)
+        except InvalidModelError:  # CHOLMOD needs the optional extra "fast"
+            continue
         out[method] = {"factor_s": time.perf_counter() - t0, "entries": f.factor_nnz,
                        "solve_pair_s": per_call_s(lambda f=f: f.solve(b), repeats)}
         if method == "banded":
@@ -101,7 +105,8 @@ def main() -> None:
         "candidates": candidates,
     }
     print(f"model: {n} DOFs, {steps} steps of {geometry.dt_s:g} s over {args.distance:g} m")
-    print(f"factorisation: {factor.method} (RCM band {factor.bandwidth})")
+    print(f"factorisation: {factor.method} (RCM band {factor.bandwidth}); engine "
+          f"{result.history.counters['engine']}")
     for name, c in candidates.items():
         extra = (f", bare LAPACK pair {1e3 * c['bare_lapack_pair_s']:.3f} ms"
                  if "bare_lapack_pair_s" in c else "")
