@@ -308,16 +308,14 @@ class _ContactCoupler:
             kernels.element_support(self.buf[r0: r0 + self.slot_rows], dofs.size, ROW_DROP_RTOL,
                                     self.nz_idx[e0:e1], self.nz_cnt[e0:e1])
 
-    def _chunk(self, s0: int, flexibility: bool = True) -> None:
-        """Flexibilities of the time levels from ``s0`` on, computed together.
+    def resident(self, s0: int, levels: int = 16 * FLEX_CHUNK) -> int:
+        """Load the rail rows of the time levels from ``s0`` on; the level they reach.
 
-        Up to FLEX_CHUNK levels whose rail blocks all fit in the ring at once (their
-        block range is at most ``cap``), so every block they need is loaded first and
-        stays resident while those levels are stepped. ``flexibility=False`` only loads
-        the blocks (the compiled step forms F itself) and marks ready up to 16 times as
-        many levels, as far as the ring holds their blocks.
+        Up to ``levels`` levels whose rail blocks all fit in the ring at once (their block
+        range is at most ``cap``): every block they need is loaded and stays resident
+        while those levels are stepped. Returns the first level not covered.
         """
-        s1 = min(s0 + FLEX_CHUNK * (1 if flexibility else 16), self.block.shape[0])
+        s1 = min(s0 + levels, self.block.shape[0])
         blocks = self.block[s0:s1]
         span = (np.maximum.accumulate(blocks.max(axis=1))
                 - np.minimum.accumulate(blocks.min(axis=1)) + 1)
@@ -325,9 +323,12 @@ class _ContactCoupler:
         needed = np.unique(self.block[s0:s1])
         for b in needed[self.owner[needed % self.cap] != needed]:
             self._load(int(b))
-        if not flexibility:
-            self._F0, self._F1 = s0, s1
-            return
+        return s1
+
+    def _chunk(self, s0: int) -> None:
+        """Flexibilities of up to FLEX_CHUNK time levels from ``s0`` on, computed together
+        (vectorised) once their rail rows are resident."""
+        s1 = self.resident(s0, FLEX_CHUNK)
         L, m = s1 - s0, self.m
         rail = self.buf[self.rows[s0:s1][:, :, None], self.rail_dofs_flat[s0:s1][:, None, :]]
         c = self.path.coeff[s0:s1, :, :4]  # (L, m, 4)
@@ -400,7 +401,7 @@ def _solve_contacts_one(d0: NDArray, F: NDArray, G: float, dz0: NDArray, t: floa
         J.flat[::m + 1] += 1.0
         _, _, delta, info = _gesv(J, -g[0])
         if info != 0:
-            raise ConvergenceError(f"singular contact Jacobian at t = {t:.6f} s (step {step})")
+            raise _divergence(kernels.SINGULAR, t, step)
         lam = 1.0
         while True:
             trial = dz + lam * delta
@@ -410,8 +411,7 @@ def _solve_contacts_one(d0: NDArray, F: NDArray, G: float, dz0: NDArray, t: floa
                 break
             lam *= 0.5
         dz, g, norm = trial, g_trial, norm_trial
-    raise ConvergenceError(f"wheel-rail contact Newton did not converge at t = {t:.6f} s "
-                           f"(step {step})")
+    raise _divergence(kernels.NOT_CONVERGED, t, step)
 
 
 def _solve_contacts(d0: NDArray, F: NDArray, G: float, dz0: NDArray, t: float,
@@ -455,7 +455,7 @@ def _solve_contacts(d0: NDArray, F: NDArray, G: float, dz0: NDArray, t: float,
             except np.linalg.LinAlgError:
                 info = 1
         if info != 0:
-            raise ConvergenceError(f"singular contact Jacobian at t = {t:.6f} s (step {step})")
+            raise _divergence(kernels.SINGULAR, t, step)
         lam[:] = live  # converged runs take no step
         while True:
             trial = dz + lam[:, None] * delta
@@ -470,8 +470,7 @@ def _solve_contacts(d0: NDArray, F: NDArray, G: float, dz0: NDArray, t: float,
         else:
             dz[live], g[live], norm[live] = trial[live], g_trial[live], norm_trial[live]
         iterations += live
-    raise ConvergenceError(f"wheel-rail contact Newton did not converge at t = {t:.6f} s "
-                           f"(step {step})")
+    raise _divergence(kernels.NOT_CONVERGED, t, step)
 
 
 def check_state(values: NDArray[np.float64], t: float, step: int) -> None:
@@ -479,11 +478,7 @@ def check_state(values: NDArray[np.float64], t: float, step: int) -> None:
     peak = np.max(np.abs(values)) if values.size else 0.0
     if peak <= RUNAWAY_M:
         return
-    if not np.isfinite(peak):
-        raise DivergenceError(f"non-finite state at t = {t:.6f} s (step {step})",
-                              time_s=t, step=step)
-    raise DivergenceError(f"runaway displacement above {RUNAWAY_M} m at t = {t:.6f} s "
-                          f"(step {step})", time_s=t, step=step)
+    raise _divergence(kernels.NONFINITE if not np.isfinite(peak) else kernels.RUNAWAY, t, step)
 
 
 class BatchRecorder:
@@ -779,7 +774,8 @@ ENGINES = ("auto", "compiled", "numpy")
 
 
 def _divergence(status: int, t: float, step: int) -> Exception:
-    """The error of a non-zero status of :func:`solver.kernels.step_runs`."""
+    """The error of a failed step: a status of :func:`solver.kernels.step_runs`, which
+    the numpy engine's checks use too."""
     if status == kernels.NONFINITE:
         return DivergenceError(f"non-finite state at t = {t:.6f} s (step {step})",
                                time_s=t, step=step)
@@ -862,8 +858,11 @@ def _integrate_compiled(runs: list[RunInput], factor: Factor, rec: BatchRecorder
     w2 = np.ascontiguousarray((a[1] * u + a[4] * v + a[5] * acc).T)
     r = op.apply(w1, w2, np.zeros((R, n)))
     G = path.hertz_G if path is not None else 1.0
-    const = np.array([*a[:6], a[0] + a[2] * a[1] + a[3] * a[0], a[1] + a[4] * a[1] + a[5] * a[0],
-                      G**-1.5, NEWTON_TOL_M, RUNAWAY_M, 1e-6, NEWTON_MAX_ITER], dtype=float)
+    named = {"a0": a[0], "a1": a[1], "a2": a[2], "a3": a[3], "a4": a[4], "a5": a[5],
+             "c1": a[0] + a[2] * a[1] + a[3] * a[0], "c2": a[1] + a[4] * a[1] + a[5] * a[0],
+             "hertz": G**-1.5, "newton_tol": NEWTON_TOL_M, "runaway": RUNAWAY_M,
+             "line_search_min": 1e-6, "newton_max_iter": NEWTON_MAX_ITER}
+    const = np.array([named[k] for k in kernels.CONSTANTS], dtype=float)
     n_t = steps + 1
     if path is not None and coupler is not None:
         coeff, cdofs = path.coeff, path.dofs
@@ -888,7 +887,7 @@ def _integrate_compiled(runs: list[RunInput], factor: Factor, rec: BatchRecorder
     fixed = (const, coeff, cdofs, irregularity, rows, buf, nz_idx, nz_cnt, wheel_rows, wheel_index,
              wheel_col, lo, rec.dz, rec.wheel_u, newton, spec.probe_dofs, rec.pu, rec.pa,
              spec.peak_dofs, rec.peak, spec.field_dofs, rec.fu, rec.every_field, 100)
-    ready = coupler._F1 if coupler is not None else steps + 1  # rail rows loaded up to here
+    ready = 0 if coupler is not None else steps + 1  # rail rows resident below this level
     for step in range(1, steps + 1):
         if moving:
             for j, f in enumerate(forces):
@@ -898,8 +897,7 @@ def _integrate_compiled(runs: list[RunInput], factor: Factor, rec: BatchRecorder
         u = solve(r[0])[None, :] if R == 1 else solve(r.T).T  # (R, n) C order
         solve_s += clock() - t0
         if step >= ready and coupler is not None:  # the rail rows the next levels need
-            coupler._chunk(step, flexibility=False)
-            ready = coupler._F1
+            ready = coupler.resident(step)
         status = step_runs(step, u, w1, w2, r, *fixed, v_final if step == steps else no_v, load)
         if status:
             raise _divergence(int(status), step * first.dt_s, step)

@@ -142,7 +142,7 @@ def test_rows_of_the_inverse_are_local_and_only_negligible_entries_are_skipped(s
     run = _rough_runs(setup, 1)[0]
     coupler = _ContactCoupler(factor, run.system.n_dof, run.rail_dofs, run.contacts)
     coupler.track_support()
-    coupler._chunk(0, flexibility=False)
+    assert coupler.resident(0) > 0
     b = int(coupler.row0[0, 0])  # the first contact's element rows
     rows = coupler.buf[b:b + 4]
     kept = coupler.nz_idx[b // 2, :coupler.nz_cnt[b // 2]]
