@@ -42,6 +42,8 @@ from solver.errors import ConvergenceError, DivergenceError, InvalidModelError, 
 RUNAWAY_M = 1.0  # assumption: any displacement beyond 1 m means the run has diverged
 NEWTON_TOL_M = 1e-14  # contact-compression step below which Newton has converged, m
 NEWTON_MAX_ITER = 40
+LINE_SEARCH_MIN = 1e-6  # smallest backtracking step of the contact Newton
+CHECK_EVERY = 100  # steps between divergence checks of the whole state
 BLOCK_NODES = 32  # rail nodes whose K_eff^-1 columns are computed together (one multi-RHS solve)
 FLEX_CHUNK = 64  # time levels whose contact flexibilities are computed together (vectorised)
 # Entries of a row of K_eff^-1 below this fraction of its largest are skipped by the compiled
@@ -407,7 +409,7 @@ def _solve_contacts_one(d0: NDArray, F: NDArray, G: float, dz0: NDArray, t: floa
             trial = dz + lam * delta
             g_trial = _residual(trial, F, G, d0)
             norm_trial = np.abs(g_trial).max()
-            if norm_trial < norm or lam < 1e-6:
+            if norm_trial < norm or lam < LINE_SEARCH_MIN:
                 break
             lam *= 0.5
         dz, g, norm = trial, g_trial, norm_trial
@@ -461,7 +463,7 @@ def _solve_contacts(d0: NDArray, F: NDArray, G: float, dz0: NDArray, t: float,
             trial = dz + lam[:, None] * delta
             g_trial = _residual(trial, F, G, d0)
             norm_trial = np.abs(g_trial).max(axis=1)
-            worse = (norm_trial >= norm) & (lam >= 1e-6)
+            worse = (norm_trial >= norm) & (lam >= LINE_SEARCH_MIN)
             if not worse.any():
                 break
             lam[worse] *= 0.5
@@ -705,17 +707,25 @@ class NewmarkCombos:
         self.w = np.zeros((2 * n + 1, n_runs), order=self.order)  # [w1; w2; 1]
         self.w[2 * n] = 1.0
         self.w1, self.w2 = self.w[:n], self.w[n:2 * n]
-        self.c1 = a[0] + a[2] * a[1] + a[3] * a[0]
-        self.c2 = a[1] + a[4] * a[1] + a[5] * a[0]
+        self.c1, self.c2 = self.update_coefficients(a)
         self.tmp = np.zeros((n, n_runs), order=self.order)
         self.tmp2 = np.zeros((n, n_runs), order=self.order)
         self.r = np.zeros((n, n_runs), order="F") if n_runs > 1 and self.order == "F" else None
 
+    @staticmethod
+    def update_coefficients(a: NDArray[np.float64]) -> tuple[float, float]:
+        """c1, c2 of ``w1' = c1 u' - a2 w2 - a3 w1`` and ``w2' = c2 u' - a4 w2 - a5 w1``."""
+        return float(a[0] + a[2] * a[1] + a[3] * a[0]), float(a[1] + a[4] * a[1] + a[5] * a[0])
+
+    @staticmethod
+    def combinations(a: NDArray[np.float64], u: NDArray, v: NDArray,
+                     acc: NDArray) -> tuple[NDArray, NDArray]:
+        """w1 = a0 u + a2 v + a3 a and w2 = a1 u + a4 v + a5 a."""
+        return a[0] * u + a[2] * v + a[3] * acc, a[1] * u + a[4] * v + a[5] * acc
+
     def load(self, u: NDArray, v: NDArray, acc: NDArray) -> None:
         """Start from displacement, velocity and acceleration (n, R)."""
-        a = self.a
-        self.w1[...] = a[0] * u + a[2] * v + a[3] * acc
-        self.w2[...] = a[1] * u + a[4] * v + a[5] * acc
+        self.w1[...], self.w2[...] = self.combinations(self.a, u, v, acc)
 
     def rhs(self) -> NDArray:
         """Effective load ``f + M w1 + C w2``, (n, R) in ``order``.
@@ -854,14 +864,15 @@ def _integrate_compiled(runs: list[RunInput], factor: Factor, rec: BatchRecorder
     u, v, acc = (np.stack([s[k] for s in starts], axis=1) for k in range(3))
     dz = np.stack([s[3] for s in starts]) if path is not None else None
     rec.store(0, u, acc[rec.rec.probe_dofs], dz)
-    w1 = np.ascontiguousarray((a[0] * u + a[2] * v + a[3] * acc).T)  # (R, n), as NewmarkCombos
-    w2 = np.ascontiguousarray((a[1] * u + a[4] * v + a[5] * acc).T)
-    r = op.apply(w1, w2, np.zeros((R, n)))
+    w1, w2 = (np.ascontiguousarray(w.T) for w in NewmarkCombos.combinations(a, u, v, acc))
+    r = op.apply(w1, w2, np.zeros((R, n)))  # state and loads (R, n): one run a row
+    u, v_final = np.ascontiguousarray(u.T), np.ascontiguousarray(v.T)  # v' at the last step
     G = path.hertz_G if path is not None else 1.0
+    c1, c2 = NewmarkCombos.update_coefficients(a)
     named = {"a0": a[0], "a1": a[1], "a2": a[2], "a3": a[3], "a4": a[4], "a5": a[5],
-             "c1": a[0] + a[2] * a[1] + a[3] * a[0], "c2": a[1] + a[4] * a[1] + a[5] * a[0],
-             "hertz": G**-1.5, "newton_tol": NEWTON_TOL_M, "runaway": RUNAWAY_M,
-             "line_search_min": 1e-6, "newton_max_iter": NEWTON_MAX_ITER}
+             "c1": c1, "c2": c2, "hertz": G**-1.5, "newton_tol": NEWTON_TOL_M,
+             "runaway": RUNAWAY_M, "line_search_min": LINE_SEARCH_MIN,
+             "newton_max_iter": NEWTON_MAX_ITER}
     const = np.array([named[k] for k in kernels.CONSTANTS], dtype=float)
     n_t = steps + 1
     if path is not None and coupler is not None:
@@ -880,13 +891,13 @@ def _integrate_compiled(runs: list[RunInput], factor: Factor, rec: BatchRecorder
     load = op.arrays
     spec = rec.rec
     newton = np.zeros(R, dtype=np.int64)
-    no_v, v_final = np.zeros((0, n)), np.zeros((R, n))
+    no_v = np.zeros((0, n))
     forces = [run.forces for run in runs]
     moving = any(f is not None for f in forces)
     clock, solve_s, solve, step_runs = time.perf_counter, 0.0, factor.solve, kernels.step_runs
     fixed = (const, coeff, cdofs, irregularity, rows, buf, nz_idx, nz_cnt, wheel_rows, wheel_index,
              wheel_col, lo, rec.dz, rec.wheel_u, newton, spec.probe_dofs, rec.pu, rec.pa,
-             spec.peak_dofs, rec.peak, spec.field_dofs, rec.fu, rec.every_field, 100)
+             spec.peak_dofs, rec.peak, spec.field_dofs, rec.fu, rec.every_field, CHECK_EVERY)
     ready = 0 if coupler is not None else steps + 1  # rail rows resident below this level
     for step in range(1, steps + 1):
         if moving:
@@ -903,8 +914,6 @@ def _integrate_compiled(runs: list[RunInput], factor: Factor, rec: BatchRecorder
             raise _divergence(int(status), step * first.dt_s, step)
         if rec.progress is not None and (step % rec.every == 0 or step == steps):
             rec.progress(step / steps)
-    if steps == 0:
-        v_final = np.ascontiguousarray(v.T)
     check_state(u, steps * first.dt_s, steps)
     counters = {"steps": steps, "solves": steps, "factorizations": 1,
                 "column_solves": coupler.column_solves if coupler else 0, "dofs": n,
@@ -960,7 +969,7 @@ def _integrate_numpy(runs: list[RunInput], factor: Factor, recs: list[BatchRecor
             newton += its
             force = hertz_force(dz, path.hertz_G)  # (R, m)
             coupler.subtract(step, force, u, Z)
-        if step % 100 == 0:
+        if step % CHECK_EVERY == 0:
             check_state(u, t, step)
         a_probe = combos.acceleration(u, probes)
         if step == steps:

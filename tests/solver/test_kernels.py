@@ -138,6 +138,18 @@ def test_moving_forces_without_contacts_agree():
     np.testing.assert_allclose(fast.v_final, plain.v_final, rtol=0, atol=1e-12)
 
 
+def test_a_run_without_steps_returns_its_start_state():
+    beam = simply_supported_beam(32.0, 8, 35.5e9 * 10.86, 2.97e4)  # REFERENCE 2 girder
+    n = beam.n_dof
+    u0 = np.linspace(0.0, 1e-3, n)
+    system = LinearSystem(beam.M, sp.csr_array(beam.C), beam.K, np.zeros(n))
+    run = RunInput(system, 1e-3, 0, u0, 2 * u0, np.zeros(n))
+    for engine in ("compiled", "numpy"):
+        hist = integrate_fast(run, engine=engine)
+        np.testing.assert_array_equal(hist.u_final, u0)
+        np.testing.assert_array_equal(hist.v_final, 2 * u0)
+
+
 def test_rows_of_the_inverse_are_local_and_only_negligible_entries_are_skipped(setup, factor):
     run = _rough_runs(setup, 1)[0]
     coupler = _ContactCoupler(factor, run.system.n_dof, run.rail_dofs, run.contacts)
