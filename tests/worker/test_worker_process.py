@@ -17,6 +17,11 @@ RUN = {"speed_kmh": 300,
        "solver": {"dt_s": 5e-4, "soil_element_size_m": 2.0, "girder_element_length_m": 4.0},
        "outputs": {"time_histories": False}}
 
+# Several seconds of stepping (24 000 steps, about 10 s here) even on a quiet machine: long
+# enough to be seen running, with progress written every 0.5 s, before it is killed, and well
+# past a 1 s limit. RUN itself ends in about 1.5 s, too soon to be caught under way reliably.
+LONG_RUN = {**RUN, "run": {"distance_m": 200}, "solver": {**RUN["solver"], "dt_s": 1e-4}}
+
 
 def pool_children(pid: int) -> list[int]:
     children = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
@@ -40,7 +45,8 @@ def test_a_killed_pool_process_makes_the_job_run_again(make_processes):
     worker = procs.worker(pool="prefork")
     url = procs.api()
     procs.wait_until_ready(url)
-    location = httpx.post(f"{url}/v1/simulations", json=RUN, timeout=30).headers["Location"]
+    location = httpx.post(f"{url}/v1/simulations", json=LONG_RUN,
+                          timeout=30).headers["Location"]
 
     def progressed():
         status = httpx.get(url + location, timeout=10).json()
@@ -55,9 +61,6 @@ def test_a_killed_pool_process_makes_the_job_run_again(make_processes):
     assert "WorkerLostError" in procs.log()
     assert httpx.get(f"{url}{location}/result", timeout=10).json()["summary"]["governing"]
 
-
-# several seconds of stepping (24 000 steps) even on a quiet machine: well past a 1 s limit
-LONG_RUN = {**RUN, "run": {"distance_m": 200}, "solver": {**RUN["solver"], "dt_s": 1e-4}}
 
 
 def test_a_run_past_its_soft_time_limit_fails_as_time_limit(make_processes):
