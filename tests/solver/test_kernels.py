@@ -90,9 +90,11 @@ def _assert_same_history(a, b):
     """Equal to the Newton tolerance (1e-14 m of compression) and its effect on the state."""
     scale = np.max(np.abs(b.contact_force_N))
     assert np.max(np.abs(a.contact_force_N - b.contact_force_N)) <= 1e-9 * scale
+    # metres, against displacements of 1e-4 m and more; a car body's probe sits at its static
+    # sag on the suspension (about 0.18 m), where rounding over the run reaches ~1e-12
     for name in ("compression_m", "rail_under_wheel_m", "probe_u", "field_u", "peak_u",
-                 "u_final"):  # metres, against displacements of 1e-4 m and more
-        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=1e-12,
+                 "u_final"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-10, atol=1e-12,
                                    err_msg=name)
     # accelerations carry the rounding of u times a0 = 4 / dt^2
     np.testing.assert_allclose(a.probe_a, b.probe_a, rtol=0, atol=1e-5)
