@@ -131,16 +131,17 @@ def throughput(setup, repeats: int, rounds: int = 2) -> dict:
     the bare solve pair and with each engine's floor (its effective-load product and the
     solve, called back to back), best of ``rounds`` (the machine is shared).
     """
-    factor = Factor(_k_eff(setup))
+    K_eff = _k_eff(setup)
+    factor = Factor(K_eff)
     run = run_input(setup.model, setup.profile, setup.geometry, "average_acceleration", 0)
     system, n = setup.model.system, setup.model.system.n_dof
     b = np.random.default_rng(1).normal(size=n)
     combos = NewmarkCombos(run, 1)
     combos.w[:-1, 0] = np.random.default_rng(2).normal(size=2 * n)
-    op = kernels.LoadOperator.build(system.M, system.C, system.f_N)
+    op = kernels.LoadOperator.build(system.M, system.C, system.f_N, K_eff)
     w1, w2 = combos.w1.T.copy(), combos.w2.T.copy()
     out = np.zeros((1, n))
-    floors = {"compiled": lambda: factor.solve(op.apply(w1, w2, out)[0]),
+    floors = {"compiled": lambda: op.complete(factor.solve(op.apply(w1, w2, out)[0]), w2[0]),
               "numpy": lambda: factor.solve(combos.rhs())}
     best: dict[str, Any] = {}
     bare = np.inf

@@ -831,8 +831,9 @@ def integrate_batch(runs: list[RunInput], progress: Callable[[float], None] | No
         return []
     _check_batch(runs)
     first = runs[0]
+    K_eff = first.system.effective_stiffness(first.scheme, first.dt_s)
     if factor is None:
-        factor = Factor(first.system.effective_stiffness(first.scheme, first.dt_s), method)
+        factor = Factor(K_eff, method)
     recs = _recorders(runs, progress)
     coupler = None
     if first.contacts is not None:
@@ -842,7 +843,7 @@ def integrate_batch(runs: list[RunInput], progress: Callable[[float], None] | No
     op = None
     if engine != "numpy" and kernels.AVAILABLE and len(recs) == 1 and (
             coupler is None or isinstance(coupler.support, slice)):
-        op = kernels.LoadOperator.build(first.system.M, first.system.C, first.system.f_N)
+        op = kernels.LoadOperator.build(first.system.M, first.system.C, first.system.f_N, K_eff)
     if engine == "compiled" and op is None:
         raise InvalidModelError("the compiled engine needs numba, symmetric M and C, one "
                                 "recording for all runs and the vehicle's DOFs in one block")

@@ -8,13 +8,15 @@ scipy that work costs more than the solve (many small calls, and scipy's product
 reads every entry of ``[M C]`` with its own index). Here it is one compiled call
 a step, after the solve:
 
-- :class:`LoadOperator`: ``M`` and ``C`` are symmetric and share one pattern (that
-  of ``K``), so the product reads the strict lower triangle once, both values where
-  M is not zero and C's alone elsewhere, and adds each entry to its mirror too:
-  about half the stored values of ``[M C]``, each index read once for both. One
-  pass forms the load and, in the step, Newmark's update of the state with it.
-  Indices are unsigned (16-bit up to 65 535 DOFs), so no negative-index
-  wraparound test sits in the inner loop.
+- :class:`LoadOperator`: ``M`` and ``C`` are symmetric, so the product reads the
+  strict lower triangle once and adds each entry to its mirror too. It forms
+  ``f + M w1 + (C - s K_eff) w2`` and the step adds ``s w2`` after the solve: with
+  s taken from the soil's stiffness-proportional damping, the soil's damping
+  matrix drops out but for a multiple of its mass, whose x and y entries share one
+  value and one index. About a fifth of the stored values of ``[M C]``, each index
+  read once for both matrices. One pass forms the load and, in the step, Newmark's
+  update of the state with it. Indices are unsigned (16-bit up to 65 535 DOFs), so
+  no negative-index wraparound test sits in the inner loop.
 - :func:`step_runs`: per run, the free compressions ``d0 = c . u* - r`` (with the
   same divergence tests as :func:`solver.integrate.check_state`), the quadratic
   predictor, Newton with backtracking on ``dz + F P(dz) = d0`` (m x m, Gaussian
@@ -71,91 +73,213 @@ def _jit(fn):  # type: ignore[no-untyped-def]
 
 @dataclass(frozen=True, slots=True)
 class LoadOperator:
-    """``f + M w1 + C w2`` for symmetric M, C from the strict lower triangle of their pattern.
+    """The effective load ``f + M w1 + C w2`` of symmetric M, C, as one pass over a triangle.
 
-    The triangle is split in two CSR parts with the same rows: ``both`` where M is not
-    zero (its values in ``m_both`` and ``c_both``) and ``c_only`` where only C is (the
-    dashpots and the stiffness-proportional damping outside the mass pattern, such as
-    the soil's x-y coupling). Indices are 16-bit when the model has at most 65 535 DOFs,
-    else 32-bit. m_diag, c_diag: the diagonals; f: the constant load.
+    Shifted: the pass forms ``g = f + M w1 + D w2`` with ``D = C - shift K_eff``, and the
+    step's displacement is ``K_eff^-1 g + shift w2`` (the solve of ``shift K_eff w2`` is
+    ``shift w2``), equal to the solve of the full load to rounding. ``shift`` is the ratio
+    C / K_eff of the largest stiffness-proportional group (the soil's Rayleigh damping,
+    where ``shift = beta / (1 + a1 beta)``): there D is ``kappa M``, so the soil's x-y
+    coupling drops out and its mass pattern needs one value an entry, read with
+    ``z = w1 + kappa w2``. The consistent mass of the plane elements is the same in x
+    and y, so those entries come in node pairs ``(o+2a, o+2b)``, ``(o+2a+1, o+2b+1)``
+    with one value and one index for both (``pair_*``, by node; ``o`` = ``offset``).
+    The rest of the strict lower triangle: ``gen_*`` (M and D) and ``d_*`` (D alone).
+    Each entry is added to its mirror too. Indices are 16-bit up to 65 535 DOFs, else
+    32-bit. The shift is taken only when it stores fewer values (else ``shift`` = 0 and
+    D = C). ``z`` is the pass's scratch row: one operator serves one pass at a time.
     """
 
-    both_ptr: NDArray[np.uint32]
-    both_idx: NDArray[np.unsignedinteger]
-    m_both: NDArray[np.float64]
-    c_both: NDArray[np.float64]
-    c_only_ptr: NDArray[np.uint32]
-    c_only_idx: NDArray[np.unsignedinteger]
-    c_only: NDArray[np.float64]
+    pair_ptr: NDArray[np.uint32]
+    pair_idx: NDArray[np.unsignedinteger]
+    pair_m: NDArray[np.float64]
+    gen_ptr: NDArray[np.uint32]
+    gen_idx: NDArray[np.unsignedinteger]
+    gen_m: NDArray[np.float64]
+    gen_d: NDArray[np.float64]
+    d_ptr: NDArray[np.uint32]
+    d_idx: NDArray[np.unsignedinteger]
+    d_only: NDArray[np.float64]
     m_diag: NDArray[np.float64]
-    c_diag: NDArray[np.float64]
+    d_diag: NDArray[np.float64]
     f: NDArray[np.float64]
+    z: NDArray[np.float64]
+    params: NDArray[np.float64]  # kappa, offset, shift
+
+    @property
+    def kappa(self) -> float:
+        return float(self.params[0])
+
+    @property
+    def offset(self) -> int:
+        return int(self.params[1])
+
+    @property
+    def shift(self) -> float:
+        return float(self.params[2])
 
     @classmethod
-    def build(cls, M: sp.sparray, C: sp.sparray, f: NDArray[np.float64]) -> LoadOperator | None:
-        """The operator, or None when M or C is not symmetric to rounding (use scipy then)."""
+    def build(cls, M: sp.sparray, C: sp.sparray, f: NDArray[np.float64],
+              K_eff: sp.sparray | None = None) -> LoadOperator | None:
+        """The operator, or None when M or C is not symmetric to rounding (use scipy then).
+
+        K_eff : the effective stiffness the step solves with; without it, no shift.
+        """
         M, C = sp.csr_array(M, dtype=float), sp.csr_array(C, dtype=float)
         n = M.shape[0]
-        for A in (M, C):
-            scale = float(abs(A).max()) if A.nnz else 0.0
-            if A.nnz and float(abs(A - A.T).max()) > SYMMETRY_RTOL * scale:
-                return None
+        if not (_symmetric(M) and _symmetric(C)):
+            return None
         if M.nnz + C.nnz >= 2**32:  # pragma: no cover - far beyond any model here
             return None
-        Ms = sp.csr_array(sp.tril((M + M.T) * 0.5, k=-1, format="csr"))
-        Cs = sp.csr_array(sp.tril((C + C.T) * 0.5, k=-1, format="csr"))
-        pattern = sp.csr_array(abs(Ms) + abs(Cs))
+        K = sp.csr_array(K_eff, dtype=float) if K_eff is not None else sp.csr_array((n, n))
+        if not _symmetric(K):  # the shift needs D = C - shift K_eff exactly: none then
+            K = sp.csr_array((n, n))
+        sym = [sp.csr_array((A + A.T) * 0.5) for A in (M, C, K)]
+        pattern = sp.csr_array(sum(abs(sp.tril(A, k=-1, format="csr")) for A in sym))
         pattern.eliminate_zeros()
         pattern.sort_indices()
-        rows = np.repeat(np.arange(n), np.diff(pattern.indptr))
-        cols = pattern.indices
+        rows = np.repeat(np.arange(n), np.diff(pattern.indptr)).astype(np.int64)
+        cols = pattern.indices.astype(np.int64)
         if cols.size:
-            m_vals = np.asarray(Ms[rows, cols], dtype=float).ravel()
-            c_vals = np.asarray(Cs[rows, cols], dtype=float).ravel()
+            m, c, k = (np.asarray(A[rows, cols], dtype=float).ravel() for A in sym)
         else:  # no off-diagonal entries (the fancy index would not give a flat array)
-            m_vals = c_vals = np.zeros(0)
+            m = c = k = np.zeros(0)
+        diag = [A.diagonal() for A in sym]
+        plans = [_plan(rows, cols, m, c, k, diag, 0.0, n)]
+        damped = (m == 0.0) & (c != 0.0) & (k != 0.0)  # where C / K_eff shows a beta group
+        shift = _mode(c[damped] / k[damped])
+        if shift is not None and shift != 0.0:
+            plans.append(_plan(rows, cols, m, c, k, diag, shift, n))
+        plan = min(plans, key=lambda p: p["stored"])
         index = np.uint16 if n <= 2**16 - 1 else np.uint32
 
-        def part(mask: NDArray[np.bool_]) -> tuple[NDArray, NDArray]:
-            ptr = np.zeros(n + 1, dtype=np.int64)
-            np.add.at(ptr, rows[mask] + 1, 1)
-            return np.cumsum(ptr).astype(np.uint32), cols[mask].astype(index)
+        def part(mask: NDArray[np.bool_], by: NDArray[np.int64], size: int,
+                 idx: NDArray[np.int64]) -> tuple[NDArray, NDArray]:
+            ptr = np.zeros(size + 1, dtype=np.int64)
+            np.add.at(ptr, by[mask] + 1, 1)
+            return np.cumsum(ptr).astype(np.uint32), idx[mask].astype(index)
 
-        has_m = m_vals != 0.0
-        both_ptr, both_idx = part(has_m)
-        only_ptr, only_idx = part(~has_m)
-        return cls(both_ptr, both_idx, m_vals[has_m], c_vals[has_m], only_ptr, only_idx,
-                   c_vals[~has_m], np.ascontiguousarray(M.diagonal()),
-                   np.ascontiguousarray(C.diagonal()), np.ascontiguousarray(f, dtype=float))
+        o, first = plan["offset"], plan["pair"]
+        pair_ptr, pair_idx = part(first, (rows - o) // 2, max((n - o) // 2, 0), (cols - o) // 2)
+        gen_ptr, gen_idx = part(plan["gen"], rows, n, cols)
+        d_ptr, d_idx = part(plan["d_only"], rows, n, cols)
+        d = plan["d"]
+        return cls(pair_ptr, pair_idx, m[first], gen_ptr, gen_idx, m[plan["gen"]],
+                   d[plan["gen"]], d_ptr, d_idx, d[plan["d_only"]],
+                   np.ascontiguousarray(diag[0]), np.ascontiguousarray(plan["d_diag"]),
+                   np.ascontiguousarray(f, dtype=float), np.zeros(n),
+                   np.array([plan["kappa"], float(o), plan["shift"]]))
 
     @property
     def arrays(self) -> tuple[NDArray, ...]:
         """The fields in order, as the compiled kernels take them."""
-        return (self.both_ptr, self.both_idx, self.m_both, self.c_both, self.c_only_ptr,
-                self.c_only_idx, self.c_only, self.m_diag, self.c_diag, self.f)
+        return (self.pair_ptr, self.pair_idx, self.pair_m, self.gen_ptr, self.gen_idx,
+                self.gen_m, self.gen_d, self.d_ptr, self.d_idx, self.d_only, self.m_diag,
+                self.d_diag, self.f, self.z, self.params)
 
     @property
     def entries(self) -> int:
-        """Stored values: both triangles' parts and the two diagonals."""
-        return int(2 * self.m_both.size + self.c_only.size + 2 * self.m_diag.size)
+        """Stored values: the triangle's parts and the two diagonals."""
+        return int(self.pair_m.size + 2 * self.gen_m.size + self.d_only.size
+                   + 2 * self.m_diag.size)
 
     def apply(self, w1: NDArray[np.float64], w2: NDArray[np.float64],
               out: NDArray[np.float64]) -> NDArray[np.float64]:
-        """out (R, n) = f + M w1 + C w2 for (R, n) C-ordered w1, w2."""
+        """out (R, n) = g = f + M w1 + D w2 for (R, n) C-ordered w1, w2 (see the class)."""
         effective_load(self.arrays, w1, w2, out)
         return out
+
+    def complete(self, u: NDArray[np.float64], w2: NDArray[np.float64]) -> NDArray[np.float64]:
+        """u += shift w2: from ``K_eff^-1 g`` to the displacement (R, n), in place."""
+        if self.shift:
+            u += self.shift * w2
+        return u
+
+
+# Relative size, against the terms it is formed from, under which an entry of D - kappa M
+# (or of D) counts as zero: the rounding of forming D is 1e-16 of them; a shifted soil
+# entry's residual is that (the default model has none between 1e-15 and 1e-12).
+CANCEL_RTOL = 1e-13
+
+
+def _symmetric(A: sp.csr_array) -> bool:
+    scale = float(abs(A).max()) if A.nnz else 0.0
+    return not A.nnz or float(abs(A - A.T).max()) <= SYMMETRY_RTOL * scale
+
+
+def _mode(q: NDArray[np.float64]) -> float | None:
+    """Median of the largest group of values equal to within 1e-9 relative, or None."""
+    if not q.size:
+        return None
+    q = np.sort(q)
+    breaks = np.flatnonzero(np.abs(np.diff(q)) > 1e-9 * np.abs(q[1:])) + 1
+    groups = np.split(q, breaks)
+    return float(np.median(max(groups, key=len)))
+
+
+def _plan(rows: NDArray[np.int64], cols: NDArray[np.int64], m: NDArray[np.float64],
+          c: NDArray[np.float64], k: NDArray[np.float64], diag: list[NDArray[np.float64]],
+          shift: float, n: int) -> dict:
+    """Classify the triangle's entries for one shift: pairs, general, D alone, zero."""
+    d = c - shift * k
+    size = np.abs(c) + np.abs(shift * k)
+    has_m = m != 0.0
+    kappa = _mode(d[has_m] / m[has_m]) if has_m.any() else None
+    kappa = 0.0 if kappa is None else kappa
+    prop = has_m & (np.abs(d - kappa * m) <= CANCEL_RTOL * (size + np.abs(kappa * m)))
+    zero = ~has_m & (np.abs(d) <= CANCEL_RTOL * size)
+    found = [_pairs(rows, cols, m, prop, zero, o, n) for o in (0, 1)]
+    o = int(np.argmax([f.sum() for f, _ in found]))  # the parity with more node pairs
+    first, twin = found[o]
+    gen = has_m & ~first & ~twin
+    d_only = ~has_m & ~zero
+    stored = int(first.sum() + 2 * gen.sum() + d_only.sum())
+    return {"shift": shift, "kappa": kappa, "d": d, "d_diag": diag[1] - shift * diag[2],
+            "pair": first, "gen": gen, "d_only": d_only, "stored": stored, "offset": o}
+
+
+def _pairs(rows: NDArray[np.int64], cols: NDArray[np.int64], m: NDArray[np.float64],
+           prop: NDArray[np.bool_], zero: NDArray[np.bool_], o: int, n: int
+           ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Entries (o+2a, o+2b) that open a node pair with (o+2a+1, o+2b+1), and the twins.
+
+    Both entries have D = kappa M and the same M, and the cross entries (o+2a, o+2b+1),
+    (o+2a+1, o+2b) are absent or zero: the pair is ``M_ab`` times the 2 x 2 identity.
+    """
+    key = rows * n + cols  # ascending: the pattern is in CSR order with sorted columns
+    first, twin = np.zeros(rows.size, dtype=bool), np.zeros(rows.size, dtype=bool)
+    r, q = rows - o, cols - o
+    i = np.flatnonzero(prop & (q >= 0) & (r % 2 == 0) & (q % 2 == 0) & (rows + 1 < n))
+    if not i.size or not key.size:
+        return first, twin
+
+    def find(dr: int, dc: int) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+        want = (rows[i] + dr) * n + cols[i] + dc
+        pos = np.minimum(np.searchsorted(key, want), key.size - 1)
+        return pos, key[pos] == want
+
+    t, ok = find(1, 1)
+    ok &= prop[t] & (np.abs(m[t] - m[i]) <= CANCEL_RTOL * np.abs(m[i]))
+    for dr, dc in ((0, 1), (1, 0)):
+        pos, hit = find(dr, dc)
+        ok &= ~hit | zero[pos]
+    first[i[ok]] = True
+    twin[t[ok]] = True
+    return first, twin
 
 
 @_jit
 def _load_run(op, w1, w2, out, advance, u, coef):  # type: ignore[no-untyped-def]
-    """out = f + M w1 + C w2 for one run (``op``: :attr:`LoadOperator.arrays`), one pass.
+    """out = g = f + M w1 + D w2 for one run (``op``: :attr:`LoadOperator.arrays`), one pass.
 
     Row i takes its stored entries (i, j < i) as they are and, mirrored, adds them to the
-    rows j already formed, so each row is final once passed. With ``advance`` the pass
-    first moves ``w1[i], w2[i]`` to the new time level from ``u[i]`` (Newmark; ``coef`` =
-    a2, a3, a4, a5, c1, c2), which only rows j <= i have needed by then.
+    rows j already formed, so each row is final once passed (a node pair's rows once its
+    second row is). With ``advance`` the pass first moves ``w1[i], w2[i]`` to the new time
+    level from ``u[i]`` (Newmark; ``coef`` = a2, a3, a4, a5, c1, c2), which only rows
+    j <= i have needed by then.
     """
-    ap, ai, am, ac, bp, bi, bc, md, cd, f = op
+    pp, pi, pm, gp, gi, gm, gd, dp, di, dv, md, dd, f, z, par = op
+    kappa, o = par[0], int(par[1])
     a2, a3, a4, a5, c1, c2 = coef[0], coef[1], coef[2], coef[3], coef[4], coef[5]
     for i in range(w1.size):
         if advance:  # w1' = c1 u' - a2 w2 - a3 w1, w2' = c2 u' - a4 w2 - a5 w1
@@ -167,16 +291,32 @@ def _load_run(op, w1, w2, out, advance, u, coef):  # type: ignore[no-untyped-def
             w1[i] = w1[i] * -a3 - old2 * a2 + u[i] * c1
         x1 = w1[i]
         x2 = w2[i]
-        acc = f[i] + md[i] * x1 + cd[i] * x2
-        for p in range(ap[i], ap[i + 1]):
-            j = ai[p]
-            acc += am[p] * w1[j] + ac[p] * w2[j]
-            out[j] += am[p] * x1 + ac[p] * x2
-        for p in range(bp[i], bp[i + 1]):
-            j = bi[p]
-            acc += bc[p] * w2[j]
-            out[j] += bc[p] * x2
+        zi = x1 + kappa * x2
+        z[i] = zi
+        acc = f[i] + md[i] * x1 + dd[i] * x2
+        for p in range(gp[i], gp[i + 1]):
+            j = gi[p]
+            acc += gm[p] * w1[j] + gd[p] * w2[j]
+            out[j] += gm[p] * x1 + gd[p] * x2
+        for p in range(dp[i], dp[i + 1]):
+            j = di[p]
+            acc += dv[p] * w2[j]
+            out[j] += dv[p] * x2
         out[i] = acc
+        if i > o and (i - o) & 1:  # the second row of node a: its pairs with nodes b < a
+            a = (i - o) >> 1
+            z0 = z[i - 1]
+            s0 = 0.0
+            s1 = 0.0
+            for p in range(pp[a], pp[a + 1]):
+                b = o + 2 * pi[p]
+                v = pm[p]
+                s0 += v * z[b]
+                s1 += v * z[b + 1]
+                out[b] += v * z0
+                out[b + 1] += v * zi
+            out[i - 1] += s0
+            out[i] += s1
 
 
 @_jit
@@ -305,7 +445,8 @@ def step_runs(step, u, w1, w2, out, const, coeff, cdofs, irr, rows, buf, nz_idx,
               load):  # type: ignore[no-untyped-def]
     """One time level of R runs after the solve; returns a status code (0: it went through).
 
-    u (R, n): on entry ``K_eff^-1 r`` of every run, on exit the new displacement.
+    u (R, n): on entry ``K_eff^-1 g`` of every run (g: the shifted load of
+    :class:`LoadOperator`), on exit the new displacement.
     w1, w2 (R, n): Newmark's combinations, advanced in place; out (R, n): the next load.
     const: the values named by CONSTANTS, in that order. coeff, cdofs (n_t, m, 5) and
     irr (R, n_t, m): the contact forms. The coupler's rows of K_eff^-1 for contact i at
@@ -324,6 +465,12 @@ def step_runs(step, u, w1, w2, out, const, coeff, cdofs, irr, rows, buf, nz_idx,
     kfac = 1.5 * gm
     R, n = u.shape
     m = coeff.shape[1]
+    shift = load[14][2]
+    if shift != 0.0:  # K_eff^-1 g + shift w2: the solve of the full load (LoadOperator)
+        for r in range(R):
+            ur, w2r = u[r], w2[r]
+            for k in range(n):
+                ur[k] += shift * w2r[k]
     d0 = np.empty((R, m))
     dz = np.empty(m)
     scale = np.empty((m, 4))

@@ -24,6 +24,7 @@ from solver.integrate import (
     integrate_fast,
 )
 from solver.irregularity import HarmonicProfile
+from solver.materials import TrackParameters, rayleigh_coefficients
 from solver.scenario import scenario_from_dict
 from solver.simulate import prepare_run, run_input
 
@@ -49,8 +50,8 @@ def _rough_runs(setup, k):
 
 def test_load_operator_equals_the_scipy_product(setup):
     S = setup.model.system
-    op = kernels.LoadOperator.build(S.M, S.C, S.f_N)
-    assert op is not None
+    op = kernels.LoadOperator.build(S.M, S.C, S.f_N)  # no K_eff: no shift
+    assert op is not None and op.shift == 0.0
     rng = np.random.default_rng(3)
     w1, w2 = rng.normal(size=(3, S.n_dof)), rng.normal(size=(3, S.n_dof))
     got = op.apply(w1, w2, np.zeros((3, S.n_dof)))
@@ -59,7 +60,83 @@ def test_load_operator_equals_the_scipy_product(setup):
     assert np.max(np.abs(got - want) / scale) < 1e-13
     # Fewer stored values than [M C]: each off-diagonal pair once, M only where it is not zero.
     assert op.entries < 0.6 * (S.M.nnz + S.C.nnz)
-    assert op.both_idx.dtype == np.uint16  # 16-bit indices: the model has < 65 536 DOFs
+    assert op.gen_idx.dtype == np.uint16  # 16-bit indices: the model has < 65 536 DOFs
+
+
+def _newmark_combinations(rng, n, dt, runs=3):
+    u, v, a = rng.normal(size=(3, runs, n))
+    return 4 / dt**2 * u + 4 / dt * v + a, 2 / dt * u + v  # w1, w2 of average acceleration
+
+
+def test_shifted_load_solves_to_the_full_load(setup, factor):
+    """K_eff^-1 (f + M w1 + (C - s K_eff) w2) + s w2 is the solve of the full load, with s
+    the soil's beta / (1 + a1 beta): its damping drops out of the product but for kappa M."""
+    S = setup.model.system
+    run = run_input(setup.model, setup.profile, setup.geometry, "average_acceleration", 0)
+    a = run.scheme.coefficients(run.dt_s)
+    K_eff = S.effective_stiffness(run.scheme, run.dt_s)
+    op = kernels.LoadOperator.build(S.M, S.C, S.f_N, K_eff)
+    track = TrackParameters()
+    alpha, beta = rayleigh_coefficients(track.soil_damping_ratio, track.soil_damping_f1_Hz,
+                                        track.soil_damping_f2_Hz)
+    assert op.shift == pytest.approx(beta / (1 + a[1] * beta), rel=1e-12)
+    assert op.kappa == pytest.approx(alpha - op.shift * (a[0] + a[1] * alpha), rel=1e-12)
+    # The soil's mass entries go in node pairs; a third of the stored values of [M C].
+    assert op.pair_m.size > 9000 and op.offset == 0
+    assert op.entries < 0.35 * (S.M.nnz + S.C.nnz)
+    w1, w2 = _newmark_combinations(np.random.default_rng(4), S.n_dof, run.dt_s)
+    want = factor.solve(S.f_N[:, None] + S.M @ w1.T + S.C @ w2.T).T
+    got = op.complete(factor.solve(op.apply(w1, w2, np.zeros_like(w1)).T).T.copy(), w2)
+    assert np.max(np.abs(got - want)) < 1e-12 * np.max(np.abs(want))
+
+
+@pytest.mark.parametrize(("offset", "nudge"), [(0, False), (1, False), (0, True)])
+def test_node_pairs_of_a_plane_mesh(offset, nudge):
+    """Four nodes of two DOFs (x, y) in a chain, after ``offset`` other DOFs: mass the same
+    in x and y, stiffness with x-y coupling, Rayleigh damping and one dashpot. ``nudge``:
+    one damping entry 1e-7 off its Rayleigh value, which must keep its own value."""
+    rng = np.random.default_rng(6)
+    chain = np.diag(np.full(4, 4.0)) + np.diag(np.ones(3), 1) + np.diag(np.ones(3), -1)
+    M_plane = np.kron(chain, np.eye(2)) * 10.0
+    B = rng.normal(size=(8, 8)) * (np.kron(chain, np.ones((2, 2))) != 0)
+    K_plane = B @ B.T + 8 * np.eye(8)
+    n = 8 + offset
+    M, K = np.eye(n) * 5.0, np.eye(n) * 1e3  # the leading DOFs: a mass on a spring
+    M[offset:, offset:], K[offset:, offset:] = M_plane, K_plane * 1e3
+    alpha, beta, dt = 0.8, 2e-3, 1e-3
+    C = alpha * M + beta * K
+    C[n - 1, n - 1] += 40.0  # a dashpot
+    if nudge:  # between nodes 1 and 0, in x: that node pair is no longer M_10 times I
+        C[offset + 2, offset] *= 1 + 1e-7
+        C[offset, offset + 2] = C[offset + 2, offset]
+    if offset:
+        K[0, offset] = K[offset, 0] = -2e2  # the leading DOF coupled to the mesh
+    a0, a1 = 4 / dt**2, 2 / dt
+    K_eff = K + a0 * M + a1 * C
+    f = rng.normal(size=n)
+    op = kernels.LoadOperator.build(sp.csr_array(M), sp.csr_array(C), f, sp.csr_array(K_eff))
+    assert op.shift == pytest.approx(beta / (1 + a1 * beta), rel=1e-12)
+    assert op.offset == offset  # node pairs (1, 0), (2, 1), (3, 2)
+    assert op.pair_m.size == (2 if nudge else 3)
+    w1, w2 = _newmark_combinations(rng, n, dt, runs=2)
+    want = np.linalg.solve(K_eff, f[:, None] + M @ w1.T + C @ w2.T).T
+    got = op.complete(np.linalg.solve(K_eff, op.apply(w1, w2, np.zeros((2, n))).T).T, w2)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.max(np.abs(want)))
+
+
+def test_asymmetric_stiffness_takes_no_shift():
+    rng = np.random.default_rng(7)
+    A = rng.normal(size=(6, 6))
+    M = sp.csr_array(A @ A.T + 6 * np.eye(6))
+    K = A @ A.T * 1e3 + np.eye(6)
+    C = sp.csr_array(1e-3 * K)
+    K_eff = K + 4e6 * M.toarray() + 2e3 * C.toarray()
+    K_eff[0, 1] += 1.0  # no mirror
+    op = kernels.LoadOperator.build(M, C, np.zeros(6), sp.csr_array(K_eff))
+    assert op.shift == 0.0
+    w1, w2 = rng.normal(size=(2, 1, 6))
+    np.testing.assert_allclose(op.apply(w1, w2, np.zeros((1, 6))), (M @ w1[0] + C @ w2[0])[None],
+                               rtol=1e-13, atol=1e-10)
 
 
 @pytest.mark.parametrize("offdiagonal", [True, False])
