@@ -124,12 +124,55 @@ def batching(setup, sizes: tuple[int, ...], repeats: int) -> list[dict]:
     return out
 
 
-def throughput(setup, repeats: int, rounds: int = 2) -> dict:
+def best_per_call_s(fn, repeats: int, batches: int = 10) -> float:
+    """Seconds a call: the best of ``batches`` batches of ``repeats / batches`` calls.
+
+    Short batches let a quiet moment of the shared machine show: a long mean carries every
+    neighbour's burst.
+    """
+    return min(per_call_s(fn, max(repeats // batches, 1)) for _ in range(batches))
+
+
+class PairedClock:
+    """A run's progress callback that times bare solve pairs at each report, off the run's
+    clock, so a step and the bare pair are measured in the same stretches of time.
+
+    The shared machine has neighbours' bursts lasting seconds; a ratio of two figures
+    measured minutes apart carries them, one of figures taken side by side does not.
+    """
+
+    def __init__(self, solve, b: np.ndarray, steps: int, per_report: int = 4) -> None:
+        self.solve, self.b, self.steps, self.per_report = solve, b, steps, per_report
+        self.marks: list[tuple[float, float, float]] = []  # run time, step, bare s a call
+        self.off = 0.0
+
+    def __call__(self, fraction: float) -> None:
+        t0 = time.perf_counter()
+        for _ in range(self.per_report):
+            self.solve(self.b)
+        t1 = time.perf_counter()
+        self.marks.append((t0 - self.off, fraction * self.steps, (t1 - t0) / self.per_report))
+        self.off += time.perf_counter() - t0
+
+    def stretches(self, part: float = 0.1) -> list[tuple[float, float]]:
+        """(s a step, bare s a call) over consecutive stretches of ``part`` of the run; a
+        tenth of the default passage holds two loads of rail rows, so their cost is in it."""
+        t, k, bare = (np.array(c) for c in zip(*self.marks, strict=True))
+        span = max(int(round(part * (t.size - 1))), 1)
+        return [(float((t[i + span] - t[i]) / (k[i + span] - k[i])),
+                 float(np.median(bare[i + 1: i + span + 1])))
+                for i in range(0, t.size - span, span)]
+
+
+def throughput(setup, repeats: int, rounds: int = 3) -> dict:
     """DOF*steps/s of one coupled run and its per-step time over one bare solve pair.
 
     Both engines of the integrator run the same run with the same factor, interleaved with
     the bare solve pair and with each engine's floor (its effective-load product and the
-    solve, called back to back), best of ``rounds`` (the machine is shared).
+    solve, called back to back), over ``rounds`` rounds (the machine is shared). The ratio
+    of a step to the bare pair is the median over tenths of the runs of the two measured
+    in the same tenth (:class:`PairedClock`); the whole-run figures are the best run's,
+    against the best short batch of bare pairs.
     """
     K_eff = _k_eff(setup)
     factor = Factor(K_eff)
@@ -144,23 +187,31 @@ def throughput(setup, repeats: int, rounds: int = 2) -> dict:
     floors = {"compiled": lambda: op.complete(factor.solve(op.apply(w1, w2, out)[0]), w2[0]),
               "numpy": lambda: factor.solve(combos.rhs())}
     best: dict[str, Any] = {}
+    paired: dict[str, list[tuple[float, float]]] = {"compiled": [], "numpy": []}
     bare = np.inf
+    steps = run.n_steps
     for _ in range(rounds):
         for engine in ("compiled", "numpy"):
-            h = integrate_fast(run, factor=factor, engine=engine)
-            if engine not in best or h.counters["wall_s"] < best[engine][0].counters["wall_s"]:
-                best[engine] = (h, best.get(engine, (None, np.inf))[1])
-            best[engine] = (best[engine][0],
-                            min(best[engine][1], per_call_s(floors[engine], repeats)))
-        bare = min(bare, per_call_s(lambda: factor.solve(b), repeats))
-    steps = run.n_steps
+            clock = PairedClock(factor.solve, b, steps)
+            h = integrate_fast(run, clock, factor=factor, engine=engine)
+            paired[engine] += clock.stretches()
+            wall = float(h.counters["wall_s"]) - clock.off
+            if engine not in best or wall < best[engine][1]:
+                best[engine] = (h, wall, best.get(engine, (None, 0.0, np.inf))[2])
+            best[engine] = (*best[engine][:2],
+                            min(best[engine][2], best_per_call_s(floors[engine], repeats)))
+        bare = min(bare, best_per_call_s(lambda: factor.solve(b), repeats))
     engines = {}
-    for engine, (h, floor) in best.items():
-        per_step = float(h.counters["wall_s"]) / steps
+    for engine, (h, wall, floor) in best.items():
+        step_s, bare_s = (np.array(c) for c in zip(*paired[engine], strict=True))
         engines[engine] = {
-            "per_step_ms": 1e3 * per_step,
-            "dof_steps_per_s": n * steps / float(h.counters["wall_s"]),
-            "ratio_bare": per_step / bare, "floor_ms": 1e3 * floor, "ratio_floor": floor / bare,
+            "per_step_ms": 1e3 * float(np.median(step_s)), "whole_run_ms": 1e3 * wall / steps,
+            "paired_bare_ms": 1e3 * float(np.median(bare_s)),
+            "dof_steps_per_s": n * steps / wall,
+            "ratio_bare": float(np.median(step_s / bare_s)),
+            "ratio_spread": [float(q) for q in np.quantile(step_s / bare_s, [0.1, 0.9])],
+            "ratio_bare_whole": wall / steps / bare,
+            "floor_ms": 1e3 * floor, "ratio_floor": floor / bare,
             "in_run_solve_ms": 1e3 * float(h.counters["solve_s"]) / steps,
             "newton_per_step": h.counters["newton_iterations"] / steps}
     forces = [best[e][0].contact_force_N for e in ("compiled", "numpy")]
@@ -345,21 +396,27 @@ def write(res: dict, args) -> str:
     e = t["engines"]
     lines += ["", f"## Default coupled run ({t['dofs']} DOFs x {t['steps']} steps, the default "
               f"scenario's whole passage, factor {t['factorization']})", "",
-              "| engine | ms/step | M DOF*steps/s (target >= 10) | per step / bare solve pair "
-              "(target <= 1.5) | the run's own solves ms/step | floor: load product + solve, "
-              "x bare |", "| --- | --- | --- | --- | --- | --- |"]
+              "| engine | ms/step (median tenth) | ms/step (best whole run) | M DOF*steps/s, "
+              "best whole run (target >= 10) | per step / bare solve pair, side by side "
+              "(target <= 1.5): median tenth [10-90 %] | best whole run / best bare | the "
+              "run's own solves ms/step | floor: load product + solve, x bare |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for name in ("compiled", "numpy"):
         r = e[name]
-        lines.append(f"| {name} | {r['per_step_ms']:.3f} | {r['dof_steps_per_s'] / 1e6:.2f} | "
-                     f"{r['ratio_bare']:.2f} | {r['in_run_solve_ms']:.3f} | "
-                     f"{r['ratio_floor']:.2f} |")
-    lines += ["", f"- one bare solve pair: {t['bare_solve_ms']:.3f} ms; compiled vs numpy "
+        lo, hi = r["ratio_spread"]
+        lines.append(f"| {name} | {r['per_step_ms']:.3f} | {r['whole_run_ms']:.3f} | "
+                     f"{r['dof_steps_per_s'] / 1e6:.2f} | **{r['ratio_bare']:.2f}** "
+                     f"[{lo:.2f}-{hi:.2f}] | {r['ratio_bare_whole']:.2f} | "
+                     f"{r['in_run_solve_ms']:.3f} | {r['ratio_floor']:.2f} |")
+    lines += ["", f"- one bare solve pair: {t['bare_solve_ms']:.3f} ms (best batch; median "
+              f"beside the compiled run {e['compiled']['paired_bare_ms']:.3f} ms); compiled vs "
+              "numpy "
               f"engine: **{e['numpy']['per_step_ms'] / e['compiled']['per_step_ms']:.2f}x** "
               f"faster a step; contact forces equal to {t['same_forces']:.1e} of their peak; "
               f"{e['compiled']['newton_per_step']:.2f} Newton iterations per step",
               f"- the floor is each engine's effective-load product called back to back with the "
               f"solve pair: scipy's [M C f] ({t['mc_nnz']} entries, consistent mass) for numpy, "
-              f"the symmetric split product ({t['op_entries']} stored values) for compiled; the "
+              f"the shifted symmetric product ({t['op_entries']} stored values) for compiled; the "
               "contacts, the rank-m update, the Newmark update and recording add the rest", ""]
     c, rz, sc = res["coarse"], res["realisations"], res["scaling"]
     lines += ["## Threshold map of the seed (pier 6 and bending; 250/300/350 km/h; 20/30/40 m; "
@@ -450,7 +507,7 @@ def main() -> None:
     print("linear algebra done", flush=True)
     res["batching"] = batching(setup, (1, 2, 4, 8, 16), 3)
     print("batching done", flush=True)
-    res["throughput"] = throughput(prepare_run(scenario_from_dict({})), 100, 2 if quick else 3)
+    res["throughput"] = throughput(prepare_run(scenario_from_dict({})), 100, 3 if quick else 5)
     print("throughput done", flush=True)
     res["coarse"] = coarse_groups()
     res["realisations"] = coarse_scan({"start_m": 150.0, "distance_m": 12.0 if quick else 40.0})
