@@ -43,7 +43,7 @@ from typing import Any
 import redis
 from celery import group
 from celery.exceptions import SoftTimeLimitExceeded
-from celery.signals import worker_ready, worker_shutdown
+from celery.signals import worker_init, worker_ready, worker_shutdown
 
 from app.core.config import get_settings
 from app.jobs import ACTIVE, JobStore, Record, store_from_settings
@@ -454,6 +454,25 @@ class Heartbeat(threading.Thread):
 
 
 _heartbeat: list[Heartbeat] = []
+
+
+@worker_init.connect
+def _load_solver(**_: Any) -> None:
+    """Import the solver and load its compiled kernels before the pool forks.
+
+    Pool processes (and any that replace them) then inherit machine code ready to run, so
+    neither the import (1-3 s) nor numba's cache load or compilation (seconds without a
+    cache) counts against a job's time limit. On failure the jobs load it themselves.
+    """
+    started = time.monotonic()
+    try:
+        from solver.kernels import warm_up
+
+        warm_up()
+    except Exception:  # a worker that cannot warm up still serves; its first job pays
+        log.exception("solver kernels not loaded ahead of the first job")
+        return
+    log.info("solver kernels loaded in %.1f s", time.monotonic() - started)
 
 
 @worker_ready.connect

@@ -281,3 +281,24 @@ def test_a_planner_dying_before_sending_the_units_is_planned_again_once(store):
     store.beat("w3")
     store.transition("job1", None, **{"run0_worker": "w3", "run1_worker": "w3"})
     assert reap(store, 5, lambda *a: sent.append(a)) == []  # units run now: the plan is done
+
+
+def test_a_worker_loads_the_solver_kernels_before_its_pool_forks():
+    """worker_init runs in the worker's parent process: the pool processes it forks inherit
+    compiled kernels, so no job's time limit pays the import or numba's compilation."""
+    import subprocess
+    import sys
+
+    from celery.signals import worker_init
+
+    from worker import tasks
+
+    assert tasks._load_solver in [ref() for _, ref in worker_init.receivers]
+    code = ("import sys, worker.tasks as t\n"
+            "assert 'numba' not in sys.modules  # the API imports worker.tasks: no numba\n"
+            "t._load_solver()\n"
+            "from solver import kernels\n"
+            "print(len(kernels.step_runs.signatures), len(kernels.effective_load.signatures))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, check=True)
+    assert out.stdout.split() == ["1", "1"]
