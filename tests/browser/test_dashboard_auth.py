@@ -17,7 +17,9 @@ KEY = "dashboard-test-key-7f3a"
 def keyed_service(make_processes):
     procs = make_processes("embedded", RIDESAFE_API_KEYS=KEY)
     procs.worker()
-    return procs.api()
+    url = procs.api()
+    procs.wait_until_ready(url)  # else the page's readiness polls see 503s while it starts
+    return url
 
 
 def test_api_key_is_asked_for_saved_and_sent(browser, keyed_service):
