@@ -13,7 +13,7 @@ a step, after the solve:
   ``f + M w1 + (C - s K_eff) w2`` and the step adds ``s w2`` after the solve: with
   s taken from the soil's stiffness-proportional damping, the soil's damping
   matrix drops out but for a multiple of its mass, whose x and y entries share one
-  value and one index. About a fifth of the stored values of ``[M C]``, each index
+  value and one index. Under a third of the stored values of ``[M C]``, each index
   read once for both matrices. One pass forms the load and, in the step, Newmark's
   update of the state with it. Indices are unsigned (16-bit up to 65 535 DOFs), so
   no negative-index wraparound test sits in the inner loop.
