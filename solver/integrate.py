@@ -488,17 +488,20 @@ class BatchRecorder:
 
     Per step it keeps only the contact compressions and the wheel displacements
     of every run (one gather over the runs); contact forces and the rail
-    displacement under each wheel (``z_wheel - dz - r``) follow after the run,
-    vectorised. ``columns`` picks this recorder's runs out of a larger batch.
+    displacement under each wheel (``z_wheel - dz - r``, with each run's own
+    irregularity r: ``irregularities``, one per run, or the path's) follow after the
+    run, vectorised. ``columns`` picks this recorder's runs out of a larger batch.
     """
 
     def __init__(self, n_steps: int, dt: float, path: ContactPath | None, rec: Recording,
                  progress: Callable[[float], None] | None, n_runs: int = 1,
-                 columns: NDArray[np.int64] | None = None) -> None:
+                 columns: NDArray[np.int64] | None = None,
+                 irregularities: list[NDArray[np.float64]] | None = None) -> None:
         n_t, R = n_steps + 1, n_runs
         m = path.n_contacts if path is not None else 0
         self.rec, self.dt, self.n_steps, self.progress, self.path = rec, dt, n_steps, progress, path
         self.columns = columns
+        self.irregularities = irregularities
         self.dz = np.zeros((n_t, R, m))
         self.wheel_u = np.zeros((n_t, R, m))
         self.pu = np.zeros((n_t, R, rec.probe_dofs.size))
@@ -539,7 +542,9 @@ class BatchRecorder:
         dz, wheel_u = self.dz[:, j], self.wheel_u[:, j]
         if self.path is not None:
             force = hertz_force(dz, self.path.hertz_G)
-            rail = wheel_u - dz - self.path.irregularity_m
+            own = self.path.irregularity_m if self.irregularities is None else \
+                self.irregularities[j]
+            rail = wheel_u - dz - own
         else:
             force, rail = dz, wheel_u
         fu = self.fu[:, j]
@@ -774,9 +779,10 @@ def _recorders(runs: list[RunInput], progress: Callable[[float], None] | None
     out = []
     for k, cols in enumerate(sets.values()):
         columns = None if len(sets) == 1 else np.array(cols)
+        own = None if first.contacts is None else [runs[j].contacts.irregularity_m for j in cols]
         out.append(BatchRecorder(first.n_steps, first.dt_s, first.contacts,
                                  runs[cols[0]].recording, progress if k == 0 else None,
-                                 len(cols), columns))
+                                 len(cols), columns, own))
     return out
 
 

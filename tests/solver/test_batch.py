@@ -46,6 +46,9 @@ def test_batched_forces_equal_one_at_a_time(default_setup):
         # Newmark accelerations carry the rounding of u times a0 = 4 / dt^2 (~1e-8 m/s^2):
         np.testing.assert_allclose(b.probe_a, o.probe_a, rtol=0, atol=1e-6)
         np.testing.assert_allclose(b.u_final, o.u_final, rtol=0, atol=1e-10)
+        # each run's rail under its wheels, net of its own profile (the profiles differ by mm)
+        np.testing.assert_allclose(b.rail_under_wheel_m, o.rail_under_wheel_m, rtol=0,
+                                   atol=1e-12)
         assert b.counters["newton_iterations"] == o.counters["newton_iterations"]
     assert batch[0].counters["batch"] == 4 and single[0].counters["batch"] == 1
 
@@ -85,7 +88,8 @@ def test_simulate_batch_equals_simulate():
     for sc, b in zip(scenarios, batched, strict=True):
         one = simulate(sc)
         assert b["meta"]["batch"] == 3
-        for key in ("wheel_rail_force_max_kN", "wheel_load_reduction_rate_max"):
+        for key in ("wheel_rail_force_max_kN", "wheel_load_reduction_rate_max",
+                    "rail_displacement_max_mm"):
             assert b["summary"][key] == pytest.approx(one["summary"][key], rel=1e-10)
         # accelerations carry Newmark's amplified rounding (~1e-8 m/s^2, see above)
         assert b["summary"]["carbody_acc_max_ms2"] == pytest.approx(
