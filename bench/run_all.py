@@ -7,7 +7,8 @@ one invocation so ratios are comparable; the machine is shared, so absolute time
 Sections: linear-algebra candidates on the default model's K_eff; batched vs one-at-a-time
 stepping for 1, 2, 4, 8, 16 runs; DOF*steps/s of the default coupled run and its per-step time
 over one bare solve pair, with the compiled and the numpy engine of the integrator; threshold
-searches on 1 and 2 worker processes, and with the two search strategies; with ``--map``, the
+searches on 1 and 2 worker processes, and with the two search strategies; one unit of the map
+run whole and from its shared unsettled prefix; with ``--map``, the
 seed's whole threshold map measured on 2 processes (else the last such measurement, with its
 date); peak memory of a worker running the default model and a batch of 16.
 """
@@ -52,6 +53,7 @@ from solver.threshold import (  # noqa: E402
     coarse_amplitudes,
     plan_units,
     run_threshold_search,
+    run_unit,
 )
 
 RESULTS = Path(__file__).with_name("RESULTS.md")
@@ -306,6 +308,26 @@ def threshold_scaling(run: dict, processes: tuple[int, ...] = (1, 2)) -> dict:
     return out
 
 
+def shared_prefix(speed_kmh: float = 350.0, transition_length_m: float = 20.0) -> dict:
+    """One unit of the map (pier 6 and bending, full default passages) run in this process
+    with every run whole and from the unit's shared unsettled prefix (solver/prefix.py),
+    side by side: wall time, runs, and whether the searches come out the same."""
+    spec = {**_fig11_spec(), "speeds_kmh": [speed_kmh],
+            "transition_lengths_m": [transition_length_m]}
+    unit = plan_units(spec)[0]
+    out: dict = {"speed_kmh": speed_kmh, "transition_length_m": transition_length_m}
+    for share in (False, True):
+        t0 = time.perf_counter()
+        result = run_unit(unit, share_prefix=share)
+        out["shared" if share else "whole"] = {
+            "wall_s": time.perf_counter() - t0, "runs": result["runs"],
+            "thresholds": [None if r["threshold_mm"] is None else round(r["threshold_mm"], 3)
+                           for r in result["results"]],
+            "evaluated": [[round(e["amplitude_mm"], 3) for e in r["evaluated"]]
+                          for r in result["results"]]}  # to the micrometre
+    return out
+
+
 def threshold_map(processes: int) -> dict:
     """The whole Fig. 11 map, measured: full passages, tolerance 0.5 mm, ``processes`` workers.
 
@@ -424,7 +446,8 @@ def write(res: dict, args) -> str:
     m = res.get("map")
     if m:
         when = f" on {m['date']} (`--map`)" if "date" in m else ""
-        lines += [f"Measured whole{when}, full default passages (256 m, dt 1e-4 s), "
+        lines += [f"Measured whole{when}, full default passages (256 m, dt 1e-4 s; a unit's "
+                  "unsettled beginning run once and shared by its runs, see below), "
                   f"{m['processes']} worker processes, strategy `{m.get('strategy', 'scan')}`: "
                   f"**{m['wall_s'] / 60:.1f} min** "
                   f"(target <= 10) for {m['searches']} searches in {m['units']} units of "
@@ -461,6 +484,20 @@ def write(res: dict, args) -> str:
         lines += ["", f"predict vs scan: **{a['wall_s'] / b['wall_s']:.2f}x** less wall time, "
                       f"{a['runs'] / b['runs']:.2f}x fewer runs; brackets overlap (one crossing "
                       f"to the tolerance): {'yes' if st['overlap'] else 'NO'}."]
+    pf = res.get("prefix")
+    if pf:
+        w, sh = pf["whole"], pf["shared"]
+        same = "yes" if (w["thresholds"], w["evaluated"]) == (sh["thresholds"],
+                                                             sh["evaluated"]) else "NO"
+        thr = ", ".join("none" if t is None else f"{t:.2f}" for t in sh["thresholds"])
+        lines += ["", f"Shared unsettled prefix (solver/prefix.py), one unit of the map "
+                      f"({pf['speed_kmh']:g} km/h, {pf['transition_length_m']:g} m; pier 6 and "
+                      f"bending; full passages) in one process, side by side: every run whole "
+                      f"{w['wall_s']:.1f} s, from the unit's shared prefix {sh['wall_s']:.1f} s, "
+                      f"**{w['wall_s'] / sh['wall_s']:.2f}x**; {sh['runs']} runs each; "
+                      f"thresholds {thr} mm; the same amplitudes run and thresholds from both (to "
+                      f"1 µm): "
+                      f"{same}."]
     ps = sorted(sc["by_processes"])
     if len(ps) == 2:
         one, two = (sc["by_processes"][p] for p in ps)
@@ -517,6 +554,8 @@ def main() -> None:
     res["strategies"] = threshold_strategies({"start_m": 110.0,
                                               "distance_m": 40.0 if quick else 80.0})
     print("threshold strategies done", flush=True)
+    res["prefix"] = shared_prefix()
+    print("shared prefix done", flush=True)
     if args.map:
         res["map"] = {**threshold_map(2), "date": f"{datetime.now(UTC):%Y-%m-%d %H:%M UTC}"}
         MAP_RESULT.write_text(json.dumps(res["map"], indent=1) + "\n")

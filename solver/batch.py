@@ -17,18 +17,35 @@ limits and the outputs may differ inside a group. Each group is one call of
 :func:`solver.integrate.integrate_batch`; scenarios of different speeds or
 vehicles fall into different groups (their contact geometry or their K_eff
 differs).
+
+A group whose runs begin alike (their settlements are not yet under any wheel,
+:mod:`solver.prefix`) runs that beginning once, unsettled, for each irregularity
+among them, and steps every run together from its end; a :class:`PrefixStore`
+passed in keeps such prefixes for later calls (a threshold search's rounds).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
+import numpy as np
+
 from solver.assembly import build_line_model
-from solver.integrate import Factor, integrate_batch
+from solver.integrate import Factor, History, integrate_batch
 from solver.mapping import MappingResult, solve_mapping
+from solver.prefix import (
+    PrefixState,
+    PrefixStore,
+    continuation,
+    divergence_level,
+    shared_prefix_steps,
+    sliced_path,
+    stitched,
+)
 from solver.safety import RunSignals
 from solver.scenario import Scenario, to_dict
 from solver.simulate import (
@@ -38,11 +55,13 @@ from solver.simulate import (
     couple,
     dynamic_result,
     field_every,
+    geometric_profile,
     plan_run,
     run_active_set,
     run_input,
     run_signals,
     scenario_profile,
+    wheel_path,
 )
 from solver.vehicle import build_train, resolve_vehicle
 
@@ -94,42 +113,96 @@ def plan_groups(scenarios: list[Scenario]) -> list[BatchGroup]:
     return [g for _, g in sorted(groups, key=lambda item: item[0])]
 
 
-def simulate_batch(scenarios: list[Scenario], method: str = "auto") -> list[dict[str, Any]]:
+def simulate_batch(scenarios: list[Scenario], method: str = "auto",
+                   prefixes: PrefixStore | None = None,
+                   share_prefix: bool = True) -> list[dict[str, Any]]:
     """SPEC 3.2 results of many scenarios, those sharing K_eff stepped together.
 
     Parameters
     ----------
     scenarios : any scenarios; grouped by :func:`plan_groups`.
     method : factorisation (see :class:`solver.integrate.Factor`).
+    prefixes : unsettled prefixes kept between calls (:mod:`solver.prefix`); a group's
+        runs share one prefix within the call in any case.
+    share_prefix : False runs every group over its whole passage (no shared prefix).
 
     Returns
     -------
     One result per scenario, in order, equal to :func:`solver.simulate.simulate`'s
-    (``meta.wall_s`` is the group's wall time shared out; ``meta.batch`` the group size).
+    (``meta.wall_s`` is the group's wall time shared out; ``meta.batch`` the group size;
+    ``meta.shared_prefix_steps`` the steps taken from a shared unsettled prefix, whose
+    neglected settlement input is below ``PREFIX_RTOL`` of its peak).
     A diverging or non-converging run raises for its whole group.
     """
-    return [doc for doc, _ in simulate_batch_signals(scenarios, method)]
+    return [doc for doc, _ in simulate_batch_signals(scenarios, method, prefixes, share_prefix)]
 
 
-def simulate_batch_signals(scenarios: list[Scenario], method: str = "auto"
+def simulate_batch_signals(scenarios: list[Scenario], method: str = "auto",
+                           prefixes: PrefixStore | None = None, share_prefix: bool = True
                            ) -> list[tuple[dict[str, Any], RunSignals]]:
     """:func:`simulate_batch` with each run's :class:`solver.safety.RunSignals` (what its
     verdict was computed from) beside its result; the threshold search predicts from them."""
     results: list[tuple[dict[str, Any], RunSignals] | None] = [None] * len(scenarios)
+    store = None if not share_prefix else PrefixStore() if prefixes is None else prefixes
     for group in plan_groups(scenarios):
         started = time.perf_counter()
-        setup0, first = group.setups[0], scenarios[group.indices[0]]
-        newmark = first.solver.newmark
-        check_dynamics(newmark, setup0.geometry, first.solver.max_steps)
-        runs = [run_input(s.model, s.profile, s.geometry, newmark, field_every(scenarios[i]))
-                for i, s in zip(group.indices, group.setups, strict=True)]
-        factor = Factor(setup0.model.system.effective_stiffness(runs[0].scheme, runs[0].dt_s),
-                        method)
-        histories = integrate_batch(runs, factor=factor)
-        wall = (time.perf_counter() - started) / len(runs)
+        histories = _group_histories(group, scenarios, method, store)
+        wall = (time.perf_counter() - started) / len(histories)
         for i, s, hist in zip(group.indices, group.setups, histories, strict=True):
             dyn = dynamic_result(s.model, s.geometry, hist, field_every(scenarios[i]))
             doc = answer(scenarios[i], s, dyn, wall)
-            doc["meta"]["batch"] = len(runs)
+            doc["meta"]["batch"] = len(histories)
             results[i] = (doc, run_signals(dyn, s.geometry.speed_ms))
     return [r for r in results if r is not None]
+
+
+def prefix_key(scenario: Scenario, setup: RunSetup) -> str:
+    """What makes two runs' unsettled prefixes the same: model and time grid, interlayer
+    state of the run, irregularity (JSON text)."""
+    active = run_active_set(scenario, setup.mapping)
+    digest = None if active is None else hashlib.sha256(
+        np.ascontiguousarray(active).tobytes()).hexdigest()
+    return json.dumps({"model": model_key(scenario), "active": digest,
+                       "irregularity": to_dict(scenario)["irregularity"]}, sort_keys=True)
+
+
+def _group_histories(group: BatchGroup, scenarios: list[Scenario], method: str,
+                     store: PrefixStore | None) -> list[History]:
+    """The histories of one group's runs: stepped together over the whole passage or,
+    when they begin alike for long enough, from a shared unsettled prefix on."""
+    setup0, first = group.setups[0], scenarios[group.indices[0]]
+    newmark, geometry, model = first.solver.newmark, setup0.geometry, setup0.model
+    check_dynamics(newmark, geometry, first.solver.max_steps)
+    fields = [field_every(scenarios[i]) for i in group.indices]
+    paths = [wheel_path(s.model, s.profile, s.geometry) for s in group.setups]
+    runs = [run_input(s.model, s.profile, s.geometry, newmark, f, p)
+            for s, f, p in zip(group.setups, fields, paths, strict=True)]
+    factor = Factor(model.system.effective_stiffness(runs[0].scheme, runs[0].dt_s), method)
+    k = 0
+    if store is not None and not any(fields):  # a field is recorded over the whole passage
+        k = shared_prefix_steps([divergence_level(s.mapping.rail_irregularity_m(p.x_m))
+                                 for s, p in zip(group.setups, paths, strict=True)],
+                                geometry.n_steps)
+    if not k:
+        return integrate_batch(runs, factor=factor)
+    keys = [prefix_key(scenarios[i], s) for i, s in zip(group.indices, group.setups, strict=True)]
+    found = {key: store.find(key, k) for key in dict.fromkeys(keys)}
+    k = min((p.steps for p in found.values() if p is not None), default=k)
+    missing = [key for key, p in found.items() if p is None or p.steps != k]
+    if missing:  # the unsettled runs to the prefix's end, stepped together
+        todo = []
+        for key in missing:
+            j = keys.index(key)
+            sc, path = scenarios[group.indices[j]], paths[j]
+            geometric = geometric_profile(sc, model.structure)
+            head = sliced_path(path, 0, k)
+            head = replace(head, irregularity_m=np.asarray(geometric(head.x_m), dtype=float))
+            todo.append(replace(run_input(model, geometric, geometry, newmark, 0, head),
+                                n_steps=k))
+        for key, hist in zip(missing, integrate_batch(todo, factor=factor), strict=True):
+            found[key] = PrefixState.from_history(hist)
+            store.put(key, found[key])
+    heads = [found[key] for key in keys]
+    rests = integrate_batch([continuation(run, p) for run, p in zip(runs, heads, strict=True)],
+                            factor=factor)
+    return [stitched(p, rest, geometry.dt_s) for p, rest in zip(heads, rests, strict=True)]

@@ -148,6 +148,7 @@ class History:
     probe_u, probe_a : (n_t, n_probe) displacement and acceleration at the probes.
     field_t_s : (n_f,) and field_u : (n_f, n_field) decimated displacement field.
     peak_u : (n_peak,) largest |u| over the run at the peak DOFs.
+    u_final, v_final, a_final : (n,) state at the last time level (a restart takes it up).
     counters : steps, newton_iterations, solves, factorizations, column_solves, wall_s.
     """
 
@@ -162,6 +163,7 @@ class History:
     peak_u: NDArray[np.float64]
     u_final: NDArray[np.float64]
     v_final: NDArray[np.float64]
+    a_final: NDArray[np.float64]
     counters: dict[str, float | str]
 
 
@@ -535,7 +537,8 @@ class BatchRecorder:
         if self.progress is not None and step > 0 and report:
             self.progress(step / self.n_steps)
 
-    def history(self, j: int, u: NDArray, v: NDArray, counters: dict[str, float | str]) -> History:
+    def history(self, j: int, u: NDArray, v: NDArray, acc: NDArray,
+                counters: dict[str, float | str]) -> History:
         """The :class:`History` of this recorder's ``j``-th run."""
         counters["wall_s"] = time.perf_counter() - self.started
         t = self.dt * np.arange(self.n_steps + 1)
@@ -550,7 +553,7 @@ class BatchRecorder:
         fu = self.fu[:, j]
         return History(t, force, dz, rail, self.pu[:, j], self.pa[:, j],
                        t[self.field_steps] if fu.shape[0] else np.zeros(0), fu,
-                       self.peak[j], u, v, counters)
+                       self.peak[j], u, v, acc, counters)
 
 
 class Recorder(BatchRecorder):
@@ -564,9 +567,9 @@ class Recorder(BatchRecorder):
         super().store(step, u[:, None], a[self.rec.probe_dofs][:, None],
                       None if dz is None else dz[None, :])
 
-    def history(self, u: NDArray, v: NDArray,  # type: ignore[override]
+    def history(self, u: NDArray, v: NDArray, acc: NDArray,  # type: ignore[override]
                 counters: dict[str, float | str]) -> History:
-        return super().history(0, u, v, counters)
+        return super().history(0, u, v, acc, counters)
 
 
 def initial_acceleration(system: LinearSystem, u0: NDArray, v0: NDArray,
@@ -601,6 +604,8 @@ class RunInput:
     rail_dofs: NDArray[np.int64] | None = None  # (n_nodes, 2) rail DOFs, needed with contacts
     recording: Recording = field(default_factory=Recording)
     scheme: NewmarkScheme = NEWMARK["average_acceleration"]
+    first_step: int = 0  # time level of the whole passage this run starts at (a restart's
+    # level 0): errors name the passage's step and time
 
     def start(self) -> tuple[NDArray, NDArray, NDArray, NDArray | None]:
         """u0, v0, a0 and the initial compressions (None without contacts)."""
@@ -669,6 +674,9 @@ class StepBase:
 def _check_batch(runs: list[RunInput]) -> None:
     """Runs stepped together must share the system, time grid, scheme and contact geometry."""
     first = runs[0]
+    if first.contacts is not None and first.contacts.dofs.shape[0] != first.n_steps + 1:
+        raise InvalidModelError(f"the contact path has {first.contacts.dofs.shape[0]} time "
+                                f"levels for {first.n_steps} steps (steps + 1 needed)")
     for run in runs[1:]:
         same = (run.system is first.system and run.dt_s == first.dt_s
                 and run.n_steps == first.n_steps and run.scheme == first.scheme
@@ -865,7 +873,7 @@ def _integrate_compiled(runs: list[RunInput], factor: Factor, rec: BatchRecorder
                         ) -> list[History]:
     """:func:`integrate_batch` with one compiled call a step besides the solve."""
     first, R = runs[0], len(runs)
-    n, path, steps = first.system.n_dof, first.contacts, first.n_steps
+    n, path, steps, s0 = first.system.n_dof, first.contacts, first.n_steps, first.first_step
     a = first.scheme.coefficients(first.dt_s)
     starts = [r.start() for r in runs]
     u, v, acc = (np.stack([s[k] for s in starts], axis=1) for k in range(3))
@@ -918,15 +926,19 @@ def _integrate_compiled(runs: list[RunInput], factor: Factor, rec: BatchRecorder
             ready = coupler.resident(step)
         status = step_runs(step, u, w1, w2, r, *fixed, v_final if step == steps else no_v, load)
         if status:
-            raise _divergence(int(status), step * first.dt_s, step)
+            raise _divergence(int(status), (s0 + step) * first.dt_s, s0 + step)
         if rec.progress is not None and (step % rec.every == 0 or step == steps):
             rec.progress(step / steps)
-    check_state(u, steps * first.dt_s, steps)
+    check_state(u, (s0 + steps) * first.dt_s, s0 + steps)
     counters = {"steps": steps, "solves": steps, "factorizations": 1,
                 "column_solves": coupler.column_solves if coupler else 0, "dofs": n,
                 "factorization": factor.method, "solve_s": solve_s, "batch": R,
                 "engine": "compiled"}
-    return [rec.history(j, u[j].copy(), v_final[j].copy(),
+    # a' = a0 u' - w1 before the last update, here from the updated combinations
+    # w1 = a0 u' + a2 v' + a3 a' (a3 = 1/(2 beta) - 1, non-zero for beta < 1/2) or w2
+    a_final = ((w1 - a[0] * u - a[2] * v_final) / a[3] if a[3] != 0.0
+               else (w2 - a[1] * u - a[4] * v_final) / a[5])
+    return [rec.history(j, u[j].copy(), v_final[j].copy(), a_final[j].copy(),
                         {**counters, "newton_iterations": int(newton[j])}) for j in range(R)]
 
 
@@ -934,7 +946,7 @@ def _integrate_numpy(runs: list[RunInput], factor: Factor, recs: list[BatchRecor
                      coupler: _ContactCoupler | None) -> list[History]:
     """:func:`integrate_batch` with numpy and scipy calls (any recordings, any M and C)."""
     first, R = runs[0], len(runs)
-    n, path, steps = first.system.n_dof, first.contacts, first.n_steps
+    n, path, steps, s0 = first.system.n_dof, first.contacts, first.n_steps, first.first_step
     combos = NewmarkCombos(first, R)
     probes = np.unique(np.concatenate([r.recording.probe_dofs for r in runs]))
     starts = [r.start() for r in runs]
@@ -952,9 +964,9 @@ def _integrate_numpy(runs: list[RunInput], factor: Factor, recs: list[BatchRecor
     forces = [r.forces for r in runs]
     moving = any(f is not None for f in forces)
     u_rows = np.zeros((n, R)) if combos.order == "C" and R > 1 else None
-    v_final = v
+    v_final, a_final = v, acc
     for step in range(1, steps + 1):
-        t = step * first.dt_s
+        t = (s0 + step) * first.dt_s
         rhs = combos.rhs()
         if moving:
             for j, f in enumerate(forces):
@@ -969,22 +981,24 @@ def _integrate_numpy(runs: list[RunInput], factor: Factor, recs: list[BatchRecor
         if coupler is not None and path is not None:
             d0 = np.einsum("ik,ikr->ri", path.coeff[step], u[path.dofs[step]])
             d0 -= irregularity[:, step]
-            check_state(d0, t, step)
+            check_state(d0, t, s0 + step)
             guess = 3.0 * (dz - dz_1) + dz_2  # quadratic predictor in time
             dz_2, dz_1 = dz_1, dz
-            dz, its = _solve_contacts(d0, coupler.flexibility(step), path.hertz_G, guess, t, step)
+            dz, its = _solve_contacts(d0, coupler.flexibility(step), path.hertz_G, guess, t,
+                                      s0 + step)
             newton += its
             force = hertz_force(dz, path.hertz_G)  # (R, m)
             coupler.subtract(step, force, u, Z)
         if step % CHECK_EVERY == 0:
-            check_state(u, t, step)
+            check_state(u, t, s0 + step)
         a_probe = combos.acceleration(u, probes)
         if step == steps:
             v_final = combos.velocity(u)
+            a_final = combos.a[0] * u - combos.w1
         combos.advance(u)
         for rec, r in zip(recs, rows, strict=True):
             rec.store(step, u, a_probe[r], dz)
-    check_state(u, steps * first.dt_s, steps)
+    check_state(u, (s0 + steps) * first.dt_s, s0 + steps)
     counters = {"steps": steps, "solves": steps, "factorizations": 1,
                 "column_solves": coupler.column_solves if coupler else 0, "dofs": n,
                 "factorization": factor.method, "solve_s": solve_s, "batch": R,
@@ -993,7 +1007,7 @@ def _integrate_numpy(runs: list[RunInput], factor: Factor, recs: list[BatchRecor
     for rec in recs:
         cols = range(R) if rec.columns is None else rec.columns
         for k, j in enumerate(cols):
-            out[j] = rec.history(k, u[:, j].copy(), v_final[:, j].copy(),
+            out[j] = rec.history(k, u[:, j].copy(), v_final[:, j].copy(), a_final[:, j].copy(),
                                  {**counters, "newton_iterations": int(newton[j])})
     return [h for h in out if h is not None]
 

@@ -94,4 +94,4 @@ def integrate_reference(run: RunInput, progress: Callable[[float], None] | None 
         rec.store(step, u, acc, dz)
     counters = {"steps": run.n_steps, "newton_iterations": newton, "solves": factorizations,
                 "factorizations": factorizations, "column_solves": 0, "dofs": run.system.n_dof}
-    return rec.history(u, v, counters)
+    return rec.history(u, v, acc, counters)

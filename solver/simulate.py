@@ -189,10 +189,11 @@ def check_dynamics(newmark: str, geometry: RunGeometry, max_steps: int | None) -
 
 
 def run_input(model: CoupledModel, profile: Profile, geometry: RunGeometry, newmark: str,
-              field_every: int) -> RunInput:
-    """The integrator's input of one passage: contact path, recording, static start."""
+              field_every: int, path: ContactPath | None = None) -> RunInput:
+    """The integrator's input of one passage: contact path (``path``: already made),
+    recording, static start."""
     s, train = model.structure, model.train
-    path = wheel_path(model, profile, geometry)
+    path = wheel_path(model, profile, geometry) if path is None else path
     rail_w = s.rail.dofs[:, 0]
     probes = np.concatenate([model.n_structure + train.carbody_dofs.ravel(), s.girder_midspan_dofs])
     recording = Recording(probes.astype(np.int64), rail_w if field_every else rail_w[:0],
@@ -347,10 +348,16 @@ def time_histories(result: DynamicResult, decimate: int) -> dict[str, Any]:
     }
 
 
-def scenario_profile(scenario: Scenario, structure: Structure, mapping: MappingResult) -> Profile:
+def geometric_profile(scenario: Scenario, structure: Structure) -> Profile:
+    """The scenario's track irregularity over the whole rail (no settlement)."""
     rail = structure.rail
-    geometric = build_irregularity(scenario.irregularity, rail.x_min_m, rail.x_max_m - rail.x_min_m)
-    return SumProfile((FunctionProfile(mapping.rail_irregularity_m), geometric))
+    return build_irregularity(scenario.irregularity, rail.x_min_m, rail.x_max_m - rail.x_min_m)
+
+
+def scenario_profile(scenario: Scenario, structure: Structure, mapping: MappingResult) -> Profile:
+    """What the wheels run on: the settlement's rail deformation plus the irregularity."""
+    return SumProfile((FunctionProfile(mapping.rail_irregularity_m),
+                       geometric_profile(scenario, structure)))
 
 
 
@@ -424,6 +431,7 @@ def answer(scenario: Scenario, setup: RunSetup, result: DynamicResult, wall_s: f
                       "dofs": int(model.system.n_dof), "wall_s": wall_s,
                       "dynamics_wall_s": counters["wall_s"],
                       "newton_iterations": int(counters["newton_iterations"]),
+                      "shared_prefix_steps": int(counters.get("shared_prefix_steps", 0)),
                       "factorization": counters.get("factorization", ""),
                       "structure": dict(structure.info)}
     return doc

@@ -662,15 +662,19 @@ def evaluation_from_summary(summary: dict[str, Any]) -> Evaluation:
 
 
 def run_unit(unit: dict[str, Any], progress: Progress | None = None, *,
-             simulator: Callable[[Scenario], dict[str, Any]] | None = None) -> dict[str, Any]:
+             simulator: Callable[[Scenario], dict[str, Any]] | None = None,
+             share_prefix: bool = True) -> dict[str, Any]:
     """Run one unit's searches in lockstep (:func:`run_searches`).
 
     With the default simulator each round is one :func:`solver.batch.simulate_batch_signals`
     call over every pending (search, amplitude) of the unit (its runs share the model, so
     they share a factor; the verdicts are :func:`solver.simulate.simulate`'s own, as
     tests/solver/test_batch.py checks), and each evaluation keeps its run's signals for the
-    ``predict`` strategy. Requests for 0 mm that differ only by settlement kind or pier are
-    one run (no settlement is no settlement), shared by those searches. A failing batch is
+    ``predict`` strategy. The runs start from one unsettled prefix, run once for the unit
+    up to where the first settlement begins under the wheels (:mod:`solver.prefix`;
+    ``share_prefix=False``: every run over its whole passage).
+    Requests for 0 mm that differ only by settlement kind or pier are one run (no
+    settlement is no settlement), shared by those searches. A failing batch is
     run again one scenario at a time. A given ``simulator`` (scenario -> SPEC 3.2 result)
     runs one scenario at a time, without signals.
 
@@ -690,14 +694,17 @@ def run_unit(unit: dict[str, Any], progress: Progress | None = None, *,
     evaluate_many: Callable[[list[Request]], list[Evaluation]] | None = None
     if simulator is None:
         from solver.batch import simulate_batch_signals  # the dynamics, imported when used
+        from solver.prefix import PrefixStore
+
+        prefixes = PrefixStore()  # the unit's unsettled prefix, run once for all its rounds
 
         def run_batch(batch: list[Scenario]) -> list[Evaluation]:
             nonlocal runs
             runs += len(batch)
+            done = simulate_batch_signals(batch, prefixes=prefixes, share_prefix=share_prefix)
             return [replace(evaluation_from_summary(doc["summary"]),
                             response=None if signals is None else RunResponse(signals, sc.limits))
-                    for sc, (doc, signals) in zip(batch, simulate_batch_signals(batch),
-                                                  strict=True)]
+                    for sc, (doc, signals) in zip(batch, done, strict=True)]
 
         def evaluate_many(requests: list[Request]) -> list[Evaluation]:
             keys = [_run_key(at(q)) for q in requests]

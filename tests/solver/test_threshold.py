@@ -432,10 +432,11 @@ def test_combine_over_grouped_units_equals_one_search_per_row():
 def test_a_unit_steps_its_searches_in_lockstep_one_batch_a_round(monkeypatch):
     import solver.batch
 
-    batches = []
+    batches, stores = [], []
 
-    def fake_batch(scenarios):
+    def fake_batch(scenarios, prefixes=None, share_prefix=True):
         batches.append([(s.settlement.kind, s.settlement.amplitude_mm) for s in scenarios])
+        stores.append((prefixes, share_prefix))
         return [(fake_simulator(s), None) for s in scenarios]
 
     monkeypatch.setattr(solver.batch, "simulate_batch_signals", fake_batch)
@@ -447,6 +448,8 @@ def test_a_unit_steps_its_searches_in_lockstep_one_batch_a_round(monkeypatch):
     alone = run_unit(unit, simulator=fake_simulator)
     assert batched == alone and batched["runs"] == 2 * (4 + 2)
     assert len(batches) == 2  # coarse chunk, then the pair, for both searches together
+    # every round of the unit hands the dynamics one store: the unsettled prefix is kept
+    assert stores[0][0] is not None and all(p is stores[0][0] and on for p, on in stores)
     assert batches[0] == [("pier", a) for a in (10.0, 20.0, 30.0, 40.0)] + [
         ("bending", a) for a in (10.0, 20.0, 30.0, 40.0)]
     assert len(batches[1]) == 4
@@ -458,7 +461,7 @@ def test_a_unit_runs_the_zero_settlement_once_for_all_its_searches(monkeypatch):
 
     batches = []
 
-    def fake_batch(scenarios):
+    def fake_batch(scenarios, prefixes=None, share_prefix=True):
         batches.append([(s.settlement.kind, s.settlement.amplitude_mm) for s in scenarios])
         return [(fake_simulator(s), None) for s in scenarios]
 
