@@ -178,31 +178,30 @@ def _group_histories(group: BatchGroup, scenarios: list[Scenario], method: str,
     runs = [run_input(s.model, s.profile, s.geometry, newmark, f, p)
             for s, f, p in zip(group.setups, fields, paths, strict=True)]
     factor = Factor(model.system.effective_stiffness(runs[0].scheme, runs[0].dt_s), method)
-    k = 0
-    if store is not None and not any(fields):  # a field is recorded over the whole passage
-        k = shared_prefix_steps([divergence_level(s.mapping.rail_irregularity_m(p.x_m))
-                                 for s, p in zip(group.setups, paths, strict=True)],
-                                geometry.n_steps)
+    if store is None or any(fields):  # a displacement field is recorded over the whole passage
+        return integrate_batch(runs, factor=factor)
+    k = shared_prefix_steps([divergence_level(s.mapping.rail_irregularity_m(p.x_m))
+                             for s, p in zip(group.setups, paths, strict=True)], geometry.n_steps)
     if not k:
         return integrate_batch(runs, factor=factor)
     keys = [prefix_key(scenarios[i], s) for i, s in zip(group.indices, group.setups, strict=True)]
-    found = {key: store.find(key, k) for key in dict.fromkeys(keys)}
-    k = min((p.steps for p in found.values() if p is not None), default=k)
-    missing = [key for key, p in found.items() if p is None or p.steps != k]
+    kept = {key: store.find(key, k) for key in dict.fromkeys(keys)}
+    k = min((p.steps for p in kept.values() if p is not None), default=k)
+    heads = {key: p for key, p in kept.items() if p is not None and p.steps == k}
+    missing = [key for key in kept if key not in heads]
     if missing:  # the unsettled runs to the prefix's end, stepped together
         todo = []
         for key in missing:
             j = keys.index(key)
-            sc, path = scenarios[group.indices[j]], paths[j]
-            geometric = geometric_profile(sc, model.structure)
-            head = sliced_path(path, 0, k)
+            geometric = geometric_profile(scenarios[group.indices[j]], model.structure)
+            head = sliced_path(paths[j], 0, k)
             head = replace(head, irregularity_m=np.asarray(geometric(head.x_m), dtype=float))
             todo.append(replace(run_input(model, geometric, geometry, newmark, 0, head),
                                 n_steps=k))
         for key, hist in zip(missing, integrate_batch(todo, factor=factor), strict=True):
-            found[key] = PrefixState.from_history(hist)
-            store.put(key, found[key])
-    heads = [found[key] for key in keys]
-    rests = integrate_batch([continuation(run, p) for run, p in zip(runs, heads, strict=True)],
+            heads[key] = PrefixState.from_history(hist)
+            store.put(key, heads[key])
+    starts = [heads[key] for key in keys]
+    rests = integrate_batch([continuation(run, p) for run, p in zip(runs, starts, strict=True)],
                             factor=factor)
-    return [stitched(p, rest, geometry.dt_s) for p, rest in zip(heads, rests, strict=True)]
+    return [stitched(p, rest, geometry.dt_s) for p, rest in zip(starts, rests, strict=True)]

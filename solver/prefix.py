@@ -166,7 +166,7 @@ def stitched(prefix: PrefixState, rest: History, dt_s: float) -> History:
                 "newton_iterations": prefix.newton_iterations
                 + int(rest.counters.get("newton_iterations", 0))}
     return History(
-        dt_s * np.arange(n_t),
+        dt_s * np.arange(n_t, dtype=np.float64),
         np.concatenate([prefix.contact_force_N, rest.contact_force_N]),
         np.concatenate([prefix.compression_m, rest.compression_m]),
         np.concatenate([prefix.rail_under_wheel_m, rest.rail_under_wheel_m]),

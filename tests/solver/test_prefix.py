@@ -172,6 +172,28 @@ def test_batched_runs_from_a_shared_prefix_equal_full_passages(settlement):
     assert settled["carbody_acc_max_ms2"] > 1.5 * flat["carbody_acc_max_ms2"]  # it matters
 
 
+def test_runs_of_different_irregularity_draws_each_start_from_their_own_prefix():
+    """Two draws of the random irregularity in one batch (a search's realisations): two
+    prefixes, run together, and each run continues from its own draw's."""
+    def draw(seed, amplitude_mm):
+        return _small(settlement={"kind": "pier", "pier": 5, "amplitude_mm": amplitude_mm},
+                      irregularity={"kind": "psd", "spectrum": "china_hsr", "seed": seed})
+    scenarios = [draw(1, 20.0), draw(2, 20.0), draw(1, 30.0)]
+    store = PrefixStore()
+    batched = simulate_batch(scenarios, prefixes=store)
+    assert len(store) == 2 and store.hits == 0
+    forces = []
+    for sc, b in zip(scenarios, batched, strict=True):
+        full = simulate(sc)
+        assert b["meta"]["shared_prefix_steps"] > 0.3 * full["meta"]["steps"]
+        for key in ("wheel_rail_force_max_kN", "wheel_load_reduction_rate_max",
+                    "rail_displacement_max_mm", "carbody_acc_max_ms2"):
+            assert b["summary"][key] == pytest.approx(full["summary"][key], rel=1e-7,
+                                                      abs=_atol(key)), key
+        forces.append(full["summary"]["wheel_rail_force_max_kN"])
+    assert abs(forces[0] - forces[1]) > 0.5  # the draws differ: a swapped prefix would show
+
+
 def test_runs_recording_the_rail_field_run_the_whole_passage():
     sc = _small(settlement={"kind": "pier", "pier": 5, "amplitude_mm": 20.0},
                 outputs={"time_histories": False, "rail_space_time": True, "decimate": 50})
