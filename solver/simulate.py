@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -262,58 +262,6 @@ def plan_run(scenario: Scenario, train: TrainModel) -> tuple[RunGeometry, tuple[
     lo, hi = min(front.min(), rear.min()), max(front.max(), rear.max())
     return geometry, (max(END_CLEARANCE_M, END_CLEARANCE_M - lo),
                       max(END_CLEARANCE_M, hi - x_end + END_CLEARANCE_M))
-
-
-SETTLE_IN_M = 64.0  # assumption: two 32 m spans of lead-in before the settled zone, so the start
-# transient and the span-passing response settle (checked against the full passage in the tests)
-TRAIL_M = 60.0  # assumption: run-out after the last wheel leaves the zone (car-body response)
-ZONE_REFERENCE_MM = 10.0  # assumption: amplitude whose rail deformation marks the settled zone
-ZONE_FRACTION = 0.01  # the zone: where the settlement's rail deformation exceeds 1 % of its peak
-
-
-def settled_zone(scenario: Scenario) -> tuple[float, float] | None:
-    """(x_lo, x_hi) where the settlement deforms the rail by more than 1 % of its peak, m.
-
-    Measured with the scenario's own amplitude, or ``ZONE_REFERENCE_MM`` when that is 0 or
-    unset; None when the settlement does not deform the rail (kind "none").
-    """
-    s = scenario.settlement
-    if not s.amplitude_mm:
-        s = replace(s, amplitude_mm=ZONE_REFERENCE_MM) if s.kind in ("pier", "bending") else s
-    train = build_train(resolve_vehicle(scenario.vehicle), scenario.train.cars)
-    _, extension = plan_run(scenario, train)
-    line_model = build_line_model(scenario.line, scenario.solver, extension_m=extension)
-    mapping = solve_mapping(line_model, s)
-    rail = np.abs(mapping.rail_m)
-    if rail.max() <= 0.0:
-        return None
-    x = mapping.rail_x_m[rail > ZONE_FRACTION * rail.max()]
-    return float(x.min()), float(x.max())
-
-
-def stretch_scenario(scenario: Scenario) -> Scenario:
-    """The scenario run over the stretch that matters instead of its whole passage.
-
-    The leading wheel starts ``SETTLE_IN_M`` before the settled zone (:func:`settled_zone`)
-    and the run ends ``TRAIL_M`` after the last wheel has left it, both kept inside the
-    scenario's own passage; the scenario is returned unchanged without a zone.
-    """
-    zone = settled_zone(scenario)
-    if zone is None:
-        return scenario
-    train = build_train(resolve_vehicle(scenario.vehicle), scenario.train.cars)
-    full, _ = plan_run(scenario, train)
-    sign, length = full.direction, float(train.wheel_offset_m.max())
-    entry, leave = (zone[0], zone[1]) if sign > 0 else (zone[1], zone[0])
-    start, end = entry - sign * SETTLE_IN_M, leave + sign * (length + TRAIL_M)
-    full_end = full.x_front_start_m + sign * full.distance_m
-    start = max(start, full.x_front_start_m) if sign > 0 else min(start, full.x_front_start_m)
-    end = min(end, full_end) if sign > 0 else max(end, full_end)
-    distance = sign * (end - start)
-    if distance <= 0:
-        return scenario
-    return replace(scenario, run=replace(scenario.run, start_m=float(start),
-                                         distance_m=float(distance)))
 
 
 def run_signals(result: DynamicResult, speed_ms: float) -> RunSignals:

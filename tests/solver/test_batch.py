@@ -101,38 +101,6 @@ def test_simulate_batch_equals_simulate():
     assert len(set(values)) == 3
 
 
-def test_stretch_starts_before_the_settled_zone_and_stays_inside_the_passage():
-    from solver.simulate import SETTLE_IN_M, settled_zone, stretch_scenario
-    sc = scenario_from_dict({"settlement": {"kind": "pier", "pier": 6, "amplitude_mm": 0.0}})
-    lo, hi = settled_zone(sc)
-    assert lo < 160.0 < hi  # pier 6 stands at the bridge end, x = 5 x 32 m
-    short = stretch_scenario(sc)
-    assert short.run.start_m == pytest.approx(lo - SETTLE_IN_M)
-    assert short.run.start_m + short.run.distance_m <= -10.0 + 256.0 + 1e-9  # default passage
-    assert short.run.distance_m < 0.75 * sc.run.distance_m
-    flat = scenario_from_dict({"settlement": {"kind": "none"}})
-    assert stretch_scenario(flat) == flat
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("settlement", [{"kind": "pier", "pier": 6, "amplitude_mm": 8.0},
-                                        {"kind": "bending", "amplitude_mm": 8.0}])
-def test_stretch_indices_against_the_full_passage(settlement):
-    """Wheel-force and rail indices match within 1 %; the car body does not (measured 1.2 %).
-
-    The car body's ~1 Hz bounce decays over hundreds of metres at 350 km/h, so its state on
-    entering the zone depends on where the run started: the threshold search therefore keeps
-    the full passage while the car-body acceleration is among its limits.
-    """
-    from solver.simulate import stretch_scenario
-    sc = scenario_from_dict({"settlement": settlement, "outputs": {"time_histories": False}})
-    full, short = simulate(sc)["summary"], simulate(stretch_scenario(sc))["summary"]
-    for key in ("wheel_load_reduction_rate_max", "wheel_rail_force_max_kN",
-                "wheel_rail_force_min_kN", "rail_displacement_max_mm"):
-        assert short[key] == pytest.approx(full[key], rel=0.01), key
-    assert short["carbody_acc_max_ms2"] == pytest.approx(full["carbody_acc_max_ms2"], rel=0.03)
-
-
 def test_threshold_coarse_scan_through_evaluate_many_gives_the_same_search():
     from solver.errors import DivergenceError
     from solver.threshold import Evaluation, search_threshold
