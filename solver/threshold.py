@@ -694,9 +694,12 @@ def run_unit(unit: dict[str, Any], progress: Progress | None = None, *,
     evaluate_many: Callable[[list[Request]], list[Evaluation]] | None = None
     if simulator is None:
         from solver.batch import simulate_batch_signals  # the dynamics, imported when used
-        from solver.prefix import PrefixStore
+        from solver.prefix import PREFIX_STORE_SIZE, PrefixStore
 
-        prefixes = PrefixStore()  # the unit's unsettled prefix, run once for all its rounds
+        # the unit's unsettled prefixes (one per irregularity draw), run once for all rounds
+        draws = len({json.dumps(to_dict(sc)["irregularity"], sort_keys=True)
+                     for sc in scenarios})
+        prefixes = PrefixStore(capacity=max(PREFIX_STORE_SIZE, draws))
 
         def run_batch(batch: list[Scenario]) -> list[Evaluation]:
             nonlocal runs

@@ -492,6 +492,26 @@ def test_realisations_give_mean_and_5th_percentile():
     assert {p["realization"] for p in row["evaluated"]} == {0, 1, 2, 3}
 
 
+def test_a_unit_keeps_one_prefix_for_each_of_its_draws(monkeypatch):
+    """Twelve irregularity draws in one unit: its store holds twelve unsettled prefixes,
+    so no round runs a draw's prefix again (solver/prefix.py)."""
+    import solver.batch
+
+    stores = []
+
+    def fake_batch(scenarios, prefixes=None, share_prefix=True):
+        stores.append(prefixes)
+        return [(fake_simulator(s), None) for s in scenarios]
+
+    monkeypatch.setattr(solver.batch, "simulate_batch_signals", fake_batch)
+    base = Scenario(irregularity=IrregularitySpec(kind="psd", spectrum="china_hsr", seed=0))
+    spec = ThresholdSearchSpec(base=base, speeds_kmh=[350.0], transition_lengths_m=[20.0],
+                               settlements=[SettlementSpec(kind="pier", pier=6)],
+                               n_realizations=12)
+    run_unit(plan_units(spec)[0])
+    assert stores and all(p is stores[0] for p in stores) and stores[0].capacity == 12
+
+
 def test_partial_results_mark_pending_rows():
     spec = small_spec()
     units = plan_units(spec)
