@@ -53,11 +53,10 @@ def divergence_level(settlement_m: NDArray[np.float64]) -> int:
 
     settlement_m : (n_t, m) the settlement's part of the irregularity under each wheel, m.
     """
-    mag = np.max(np.abs(settlement_m), axis=1) if settlement_m.size else np.zeros(0)
-    n_t = int(settlement_m.shape[0])
-    peak = float(mag.max()) if mag.size else 0.0
+    mag = np.abs(settlement_m).max(axis=1, initial=0.0)  # (n_t,) largest over the wheels
+    peak = float(mag.max(initial=0.0))
     if peak == 0.0:
-        return n_t
+        return int(settlement_m.shape[0])
     return int(np.argmax(mag > PREFIX_RTOL * peak))
 
 
