@@ -31,6 +31,7 @@ from solver.elements.springs import (
     point_springs,
 )
 from solver.errors import InvalidModelError, ResourceLimitError, SingularSystemError
+from solver.fidelity import Discretisation, discretisation
 from solver.line import (
     BeamMesh,
     LineGeometry,
@@ -195,7 +196,7 @@ def _check_mesh(mesh: SolverSpec) -> None:
 
 
 def _beam_meshes(geometry: LineGeometry, layout: TrackLayout, track: TrackParameters,
-                 mesh: SolverSpec) -> tuple[BeamMesh, BeamMesh, BeamMesh, BeamMesh]:
+                 mesh: Discretisation) -> tuple[BeamMesh, BeamMesh, BeamMesh, BeamMesh]:
     """Rail, slab, base-plate and girder meshes, DOFs numbered in that order."""
     f = layout.fastener_x_m
     rail = beam_mesh([refine(f, mesh.rail_elements_per_bay)], [track.rail_E_Pa * track.rail_I_m4],
@@ -348,18 +349,20 @@ def build_line_model(line: LineSpec, mesh: SolverSpec, *,
         the model would exceed ``mesh.max_dofs``.
     """
     _check_mesh(mesh)
+    grid = discretisation(mesh)
     track = track_parameters(line.track)
     geometry = line_geometry(line, track, extension_m)
     layout = track_layout(geometry, track)
-    rail, slab, plate, girder = _beam_meshes(geometry, layout, track, mesh)
-    soil = soil_mesh(geometry, track, mesh.soil_element_size_m, int(girder.dofs.max()) + 1)
+    rail, slab, plate, girder = _beam_meshes(geometry, layout, track, grid)
+    soil = soil_mesh(geometry, track, grid.soil_element_size_m, int(girder.dofs.max()) + 1,
+                     element_height_m=grid.soil_element_height_m)
     n_dof = soil.first_dof + soil.n_dof
     if n_dof > mesh.max_dofs:
         raise ResourceLimitError(f"model needs {n_dof} DOFs, over solver.max_dofs = "
                                  f"{mesh.max_dofs}", field="solver.max_dofs")
     meshes = LineMeshes(rail, slab, plate, girder, soil)
     f_girder, _ = natural_frequencies_hz(*girder_on_bearings(
-        float(np.diff(geometry.girder_x_m[0])[0]), track, mesh.girder_element_length_m), n_modes=2)
+        float(np.diff(geometry.girder_x_m[0])[0]), track, grid.girder_element_length_m), n_modes=2)
     damping = damping_bands(track, float(f_girder[0]))
     ray_g, ray_s = damping["girder"]["rayleigh"], damping["soil"]["rayleigh"]
     K_soil, M_soil = soil_matrices(soil, n_dof)

@@ -336,7 +336,8 @@ class SoilMesh:
 
 def soil_mesh(geometry: LineGeometry, track: TrackParameters, element_size_m: float,
               first_dof: int, layers: tuple[SoilLayer, ...] = SOIL_LAYERS,
-              fill: SoilLayer = TRANSITION_FILL) -> SoilMesh:
+              fill: SoilLayer = TRANSITION_FILL,
+              element_height_m: float | None = None) -> SoilMesh:
     """Layered soil from the abutment to the subgrade end, with the graded-fill wedge.
 
     The wedge (inverted trapezoid against the abutment) spans depth
@@ -344,15 +345,18 @@ def soil_mesh(geometry: LineGeometry, track: TrackParameters, element_size_m: fl
     transition length and its far face slopes ``wedge_slope_h_per_v`` : 1.
     Elements take the wedge material when their centroid lies inside it. The layers' and
     the fill's moduli are scaled by ``track.subgrade_modulus_factor`` and
-    ``track.fill_modulus_factor``.
+    ``track.fill_modulus_factor``. Elements are ``element_size_m`` along the track and
+    ``element_height_m`` (default: the same) deep; each layer is divided evenly.
     """
     _positive(element_size_m, "solver.soil_element_size_m")
+    height = element_size_m if element_height_m is None else element_height_m
+    _positive(height, "solver.soil_element_size_m")
     layers = tuple(replace(layer, E_Pa=layer.E_Pa * track.subgrade_modulus_factor)
                    for layer in layers)
     fill = replace(fill, E_Pa=fill.E_Pa * track.fill_modulus_factor)
     x = subdivide(geometry.abutment_x_m, geometry.subgrade_end_x_m, element_size_m)
     tops = np.concatenate([[0.0], np.cumsum([layer.thickness_m for layer in layers])])
-    z = np.unique(np.concatenate([subdivide(a, b, element_size_m)
+    z = np.unique(np.concatenate([subdivide(a, b, height)
                                   for a, b in zip(tops[:-1], tops[1:], strict=True)]))
     xc, zc = np.meshgrid(0.5 * (x[1:] + x[:-1]), 0.5 * (z[1:] + z[:-1]))
     material = np.searchsorted(tops, zc, side="right") - 1

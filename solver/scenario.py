@@ -133,6 +133,9 @@ class SolverSpec:
     # at a stiffness the default 1e-4 s step cannot integrate (docs/model.md "Separated
     # springs in the dynamic run")
     separated_springs: Literal["kept", "removed"] = "kept"
+    # "full": the discretisation above; "preview": a coarser one of the same model for
+    # what-if, summary indices within 2 % of the full run's (solver.fidelity, bench/)
+    fidelity: Literal["full", "preview"] = "full"
 
 
 @dataclass(frozen=True, slots=True)

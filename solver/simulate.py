@@ -32,6 +32,7 @@ from solver.contact import (
 )
 from solver.coverage import coverage_warnings
 from solver.errors import InvalidModelError, ResourceLimitError, SingularSystemError
+from solver.fidelity import discretisation
 from solver.integrate import (
     NEWMARK,
     Factor,
@@ -299,7 +300,7 @@ def plan_run(scenario: Scenario, train: TrainModel) -> tuple[RunGeometry, tuple[
     if start is None:
         start = -LEAD_IN_M if sign > 0 else x_end + LEAD_IN_M
     geometry = RunGeometry(float(start), sign, scenario.speed_ms, scenario.run.distance_m,
-                           scenario.solver.dt_s)
+                           discretisation(scenario.solver).dt_s)
     front = geometry.x_front_start_m + sign * np.array([0.0, geometry.distance_m])
     rear = front - sign * float(train.wheel_offset_m.max())
     lo, hi = min(front.min(), rear.min()), max(front.max(), rear.max())
@@ -443,7 +444,8 @@ def answer(scenario: Scenario, setup: RunSetup, result: DynamicResult, wall_s: f
                       "newton_iterations": int(counters["newton_iterations"]),
                       "shared_prefix_steps": int(counters.get("shared_prefix_steps", 0)),
                       "factorization": counters.get("factorization", ""),
-                      "structure": dict(structure.info)}
+                      "structure": dict(structure.info),
+                      "discretisation": discretisation(scenario.solver).to_json()}
     gaps = {k: counters[k] for k in ("gap_contacts", "gap_rank_max", "gap_closed_max",
                                      "gap_outside_max_m", "gap_resolved_steps")
             if k in counters}

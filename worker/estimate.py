@@ -78,6 +78,12 @@ def vehicle_geometry(vehicle: Any) -> tuple[float, float, float]:
     return car, lc, lt
 
 
+def run_dt_s(solver: Any) -> float:
+    """The time step a run takes: the request's, coarsened by a preview (solver.fidelity)."""
+    factor = mirror.PREVIEW_DT_FACTOR if solver.fidelity == "preview" else 1.0
+    return solver.dt_s * factor
+
+
 def n_steps(distance_m: float, speed_kmh: float, dt_s: float) -> int:
     """Time steps of a run, as solver.simulate.RunGeometry counts them."""
     return max(1, int(round(distance_m / (speed_kmh / 3.6 * dt_s))))
@@ -149,15 +155,17 @@ def structure_dofs(s: Any, extension: tuple[float, float]) -> dict[str, int]:
         fasteners, slab_nodes = fasteners + f, slab_nodes + nodes
     rail_nodes = (fasteners - 1) * per_bay + 1
     plate_nodes = slab_nodes  # a base plate's nodes are its slabs' (joint gaps keep them apart)
-    h = mesh.girder_element_length_m
+    preview = mesh.fidelity == "preview"
+    h = mesh.girder_element_length_m * (mirror.PREVIEW_GIRDER_FACTOR if preview else 1.0)
     length = span - girder_gap
     girder_elements = _subdivisions(length - 2 * inset, h, even=True)
     if inset > 0:
         girder_elements += 2 * _subdivisions(inset, h)
     girder_nodes = n * (girder_elements + 1)
     size = mesh.soil_element_size_m
+    height = size * (mirror.PREVIEW_SOIL_HEIGHT_FACTOR if preview else 1.0)
     nx = _subdivisions(line.subgrade_length_m, size)
-    nz = sum(_subdivisions(t, size) for t in mirror.SOIL_LAYER_THICKNESS_M)
+    nz = sum(_subdivisions(t, height) for t in mirror.SOIL_LAYER_THICKNESS_M)
     soil = 2 * (nx + 1) * (nz + 1)
     beams = 2 * (rail_nodes + slab_nodes + plate_nodes + girder_nodes)
     counts = {"rail_nodes": rail_nodes, "slab_nodes": slab_nodes, "plate_nodes": plate_nodes,
@@ -180,7 +188,7 @@ def run_bytes(s: Any, steps: int, rail_nodes: int, field: bool = True) -> int:
 
 def estimate_scenario(s: Any) -> Estimate:
     """The cost of one simulation (a validated :class:`worker.schemas.ScenarioIn`)."""
-    steps = n_steps(s.run.distance_m, s.speed_kmh, s.solver.dt_s)
+    steps = n_steps(s.run.distance_m, s.speed_kmh, run_dt_s(s.solver))
     parts = structure_dofs(s, extensions_m(s))
     return Estimate(parts["total"] + mirror.DOFS_PER_CAR * s.train.cars, steps, 1,
                     run_bytes(s, steps, parts["rail_nodes"]), parts["total"])
@@ -243,7 +251,7 @@ def estimate_search(search: Any) -> Estimate:
     recorded bytes of its largest round."""
     base = search.base
     slowest = min(search.speeds_kmh)
-    steps = n_steps(base.run.distance_m, slowest, base.solver.dt_s)
+    steps = n_steps(base.run.distance_m, slowest, run_dt_s(base.solver))
     parts = structure_dofs(base, extensions_m(base))
     per_run = run_bytes(base, steps, parts["rail_nodes"], field=False)
     round_size = mirror.COARSE_CHUNK if search.strategy == "scan" else 2  # or a pair

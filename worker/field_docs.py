@@ -86,8 +86,14 @@ FIELD_DOCS: dict[str, dict[str, Doc]] = {
         "max_dofs": ("Largest model accepted, degrees of freedom (a resource guard).", None,
                      200000),
         "max_steps": ("Most time steps accepted (a resource guard).", None, 2000000),
-        "separated_springs": ("Interlayer springs separated by the settlement: kept as gap "
-                              "contacts that may touch down again, or removed.", None, "kept"),
+        "separated_springs": ("Interlayer springs separated by the settlement: kept "
+                              "(bilateral, about the hanging shape; the seed's treatment) or "
+                              "removed (each a compression-only gap contact: the track hangs "
+                              "and touches down).", None, "kept"),
+        "fidelity": ("full: the discretisation above; preview: the same model on a coarser "
+                     "grid (time step x6, soil element height x2, girder elements x2) for "
+                     "what-if, summary indices within 2 % of the full run's on the seed's "
+                     "examples.", None, "full"),
     },
     "OutputIn": {
         "time_histories": ("Include the time histories in the result.", None, True),

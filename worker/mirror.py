@@ -88,6 +88,11 @@ SPECTRUM_BAND_M: dict[str, tuple[float, float]] = {
 DEFAULT_SPECTRUM = "china_hsr"
 POINTS_PER_SHORTEST_WAVELENGTH = 64
 
+# solver.fidelity.PREVIEW: what solver.fidelity = "preview" does to the request's grid
+PREVIEW_DT_FACTOR = 6.0
+PREVIEW_SOIL_HEIGHT_FACTOR = 2.0
+PREVIEW_GIRDER_FACTOR = 2.0
+
 # solver.threshold
 COARSE_STEP_MM = 10.0
 COARSE_CHUNK = 4

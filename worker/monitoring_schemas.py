@@ -31,7 +31,14 @@ from typing import Annotated, Any
 from pydantic import AfterValidator, Field, model_validator
 
 from worker import mirror
-from worker.estimate import Estimate, extensions_m, n_steps, runs_per_search, structure_dofs
+from worker.estimate import (
+    Estimate,
+    extensions_m,
+    n_steps,
+    run_dt_s,
+    runs_per_search,
+    structure_dofs,
+)
 from worker.field_docs import Doc, document
 from worker.schemas import ScenarioIn, Strict, bad
 
@@ -149,7 +156,7 @@ def monitoring_estimate(model: MonitoringIn) -> Estimate:
     """What an assessment costs: the dynamic search's runs on the base model (at most
     :func:`worker.estimate.runs_per_search` for one shape at one speed); none without it."""
     base = model.base
-    steps = n_steps(base.run.distance_m, base.speed_kmh, base.solver.dt_s)
+    steps = n_steps(base.run.distance_m, base.speed_kmh, run_dt_s(base.solver))
     parts = structure_dofs(base, extensions_m(base))
     runs = runs_per_search("predict", model.tolerance_mm, model.max_amplitude_mm)
     return Estimate(parts["total"] + mirror.DOFS_PER_CAR * base.train.cars,

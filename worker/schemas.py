@@ -40,6 +40,7 @@ from worker.estimate import (
     estimate_search,
     extensions_m,
     n_steps,
+    run_dt_s,
     structure_dofs,
     track_value,
 )
@@ -305,6 +306,8 @@ class SolverIn(Strict):
     max_steps: int = Field(2_000_000, ge=1, le=20_000_000)  # resource guard
     # docs/model.md "Separated springs in the dynamic run": gap contacts by default
     separated_springs: Literal["kept", "removed"] = "kept"
+    # solver.fidelity: "preview" coarsens the grid above for what-if (docs/model.md)
+    fidelity: Literal["full", "preview"] = "full"
 
 
 class OutputIn(Strict):
@@ -351,7 +354,7 @@ def check_run(s: ScenarioIn, speed_kmh: float, limits: dict[str, Any], at: str =
     Sperling index cannot be read from. ``where`` says which speed of a search it is.
     Appended to ``errors``; raised together when none is given."""
     found: list[PydanticCustomError] = [] if errors is None else errors
-    speed_ms, dt = speed_kmh / 3.6, s.solver.dt_s
+    speed_ms, dt = speed_kmh / 3.6, run_dt_s(s.solver)
     excited = [s.irregularity.wavelength_m] if s.irregularity.kind == "harmonic" else []
     if s.irregularity.kind == "psd":
         excited.append(s.irregularity.band_m()[0])
@@ -381,6 +384,10 @@ def check_scenario(s: ScenarioIn, at: str = "") -> None:
     solver would refuse (see the module docstring), all at once; ``at`` prefixes the field
     paths (``"base."`` in a search)."""
     found: list[PydanticCustomError] = []
+    if s.solver.fidelity == "preview" and s.solver.separated_springs == "removed":
+        found.append(bad(f"{at}solver.fidelity", "the preview keeps every interlayer spring; a "
+                         "hanging track (separated_springs 'removed') needs the full time step "
+                         "to resolve its touch-downs"))
     n_piers = s.line.bridge.spans + 1
     if s.settlement.pier is not None and s.settlement.pier > n_piers:
         found.append(bad(f"{at}settlement.pier",

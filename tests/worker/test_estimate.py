@@ -69,6 +69,9 @@ SCENARIOS = [
      "vehicle": {"preset": "ICE3"}, "run": {"distance_m": 900}},
     {"vehicle": {"params": {"car_length_m": 60.0}}, "train": {"cars": 2},
      "run": {"start_m": -80.0, "distance_m": 30}},
+    {"solver": {"fidelity": "preview"}},
+    {"solver": {"fidelity": "preview", "soil_element_size_m": 0.7, "dt_s": 5e-5},
+     "line": {"bridge": {"spans": 3}}, "speed_kmh": 300},
 ]
 
 

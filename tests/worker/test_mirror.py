@@ -6,7 +6,7 @@ import dataclasses
 
 import pytest
 
-from solver import irregularity, line, materials, safety, simulate, threshold, vehicle
+from solver import fidelity, irregularity, line, materials, safety, simulate, threshold, vehicle
 from solver.errors import InvalidModelError
 from worker import mirror
 from worker.schemas import IrregularityIn
@@ -63,6 +63,12 @@ def test_spectra_and_their_bands_are_the_solvers():
 def test_the_search_planning_constants_are_the_solvers():
     assert (mirror.COARSE_STEP_MM, mirror.COARSE_CHUNK, mirror.FORECAST_ROUNDS) == (
         threshold.COARSE_STEP_MM, threshold.COARSE_CHUNK, threshold.FORECAST_ROUNDS)
+
+
+def test_the_preview_coarsening_is_the_solvers():
+    c = fidelity.PREVIEW
+    assert (mirror.PREVIEW_DT_FACTOR, mirror.PREVIEW_SOIL_HEIGHT_FACTOR,
+            mirror.PREVIEW_GIRDER_FACTOR) == (c.dt_factor, c.soil_height_factor, c.girder_factor)
 
 
 def test_the_uncertain_inputs_are_the_solvers():
