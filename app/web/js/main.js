@@ -7,6 +7,7 @@ import { JobList } from "./jobs.js";
 import { labelOf, purgePlots, unitOf } from "./plots.js";
 import { renderCompare, renderMapping, renderSimulation, renderThreshold, setSperlingGrades } from "./results.js";
 import { Schematic } from "./schematic.js";
+import { WhatIf } from "./whatif.js";
 
 const $ = (sel) => document.querySelector(sel);
 const SUBMIT_TEXT = { simulation: "Run simulation", threshold: "Start threshold search", mapping: "Compute mapping" };
@@ -84,6 +85,7 @@ async function loadCatalogue() {
     setSperlingGrades(state.defaults.sperling_grades);
     schematic.setDefaults(state.defaults);
     presetPlaceholders();
+    whatif.syncFromForm(); // the defaults' speed and transition length
   } catch (err) {
     if (needsKey(err)) return;
     showFormError(`defaults: ${err.message}`);
@@ -370,7 +372,9 @@ async function pollService() {
   setTimeout(pollService, READY_POLL_MS);
 }
 
-const form = new ScenarioForm($("#scenario-form"), { onChange: () => { syncJson(); schematic.update(); } });
+const form = new ScenarioForm($("#scenario-form"), {
+  onChange: () => { syncJson(); schematic.update(); whatif.syncFromForm(); },
+});
 const schematic = new Schematic($("#schematic"), form); // redrawn as the form changes
 // ?poll_ms=N refreshes the job list faster (default 500 ms, at least 50 ms)
 const pollMs = Math.max(50, Number(new URLSearchParams(location.search).get("poll_ms")) || 500);
@@ -397,6 +401,12 @@ $("#example-select").addEventListener("change", (e) => chooseExample(e.target.va
 $("#f-vehicle-preset").addEventListener("change", presetPlaceholders);
 $("#json-apply").addEventListener("click", applyJson);
 $("#jobs-clear").addEventListener("click", () => jobs.clearFinished());
+const whatif = new WhatIf($("#whatif"), {
+  api, form, defaults: () => state.defaults, pollMs: Math.min(pollMs, 300),
+  submitFull: () => $("#scenario-form").requestSubmit(),
+});
+export const whatIf = whatif; // the page's tests read it
+
 $("#compare").addEventListener("click", () => compareTicked().catch((err) => showFormError(`compare: ${err.message}`)));
 jobs.onCompareChange = compareState;
 $("#axis-select").addEventListener("change", () => state.current && renderCurrent());
