@@ -402,14 +402,16 @@ def study_block(study: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def put_block(path: Path, block: str, heading: str | None) -> None:
+def put_block(path: Path, block: str, heading: str | None,
+              markers: tuple[str, str] = (BEGIN, END)) -> None:
     """Write ``block`` between the markers of ``path`` (appended, under ``heading``, when
     the markers are absent); nothing else of the file changes."""
+    begin, end = markers
     text = path.read_text() if path.exists() else ""
-    marked = f"{BEGIN}\n{block}\n{END}"
-    if BEGIN in text and END in text:
-        head, rest = text.split(BEGIN, 1)
-        text = head + marked + rest.split(END, 1)[1]
+    marked = f"{begin}\n{block}\n{end}"
+    if begin in text and end in text:
+        head, rest = text.split(begin, 1)
+        text = head + marked + rest.split(end, 1)[1]
     else:
         lead = "" if text.endswith("\n\n") or not text else ("\n" if text.endswith("\n")
                                                              else "\n\n")

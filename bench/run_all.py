@@ -494,20 +494,24 @@ def write(res: dict, args) -> str:
     return text
 
 
-KEPT = ("<!-- sensitivity-study:begin -->", "<!-- sensitivity-study:end -->")
+KEPT = (("<!-- sensitivity-study:begin -->", "<!-- sensitivity-study:end -->"),
+        ("<!-- preview:begin -->", "<!-- preview:end -->"))
 
 
 def kept_sections() -> str:
     """What other benches wrote into RESULTS.md between their markers (bench_sensitivity.py
-    --seed-study), with the heading just above, kept when the suite rewrites the file."""
+    --seed-study, bench_preview.py), with the heading just above, kept when the suite
+    rewrites the file."""
     old = RESULTS.read_text() if RESULTS.exists() else ""
-    begin, end = KEPT
-    if begin not in old or end not in old:
-        return ""
-    head, rest = old.split(begin, 1)
-    heading = head.rstrip("\n").rsplit("\n", 1)[-1]
-    heading = heading + "\n\n" if heading.startswith("## ") else ""
-    return "\n" + heading + begin + rest.split(end, 1)[0] + end + "\n"
+    out = ""
+    for begin, end in KEPT:
+        if begin not in old or end not in old:
+            continue
+        head, rest = old.split(begin, 1)
+        heading = head.rstrip("\n").rsplit("\n", 1)[-1]
+        heading = heading + "\n\n" if heading.startswith("## ") else ""
+        out += "\n" + heading + begin + rest.split(end, 1)[0] + end + "\n"
+    return out
 
 
 def main() -> None:
