@@ -241,11 +241,13 @@ def extension_bed(soil: SoilMesh, K_soil: sp.csr_array, band_m: float) -> tuple[
     soil surface, centred ``band_m`` before the soil's far end, is solved on
     the soil alone (``K_soil`` with its boundary springs); k is that load per
     metre over the band's mean settlement. Dashpot: rho c_p of the top layer
-    over the slice thickness (a 1D column's radiation damping; assumption).
+    over the slice thickness (a 1D column's radiation damping; assumption). Soil elements
+    longer than the band widen it to half an element each side, so that it holds a node.
     """
     x = soil.x_nodes_m
     centre = x[-1] - band_m
-    q = np.where(np.abs(x - centre) <= 0.5 * band_m, 1.0, 0.0)
+    half = max(0.5 * band_m, 0.5 * float(np.diff(x).max()) * (1.0 + 1e-9))
+    q = np.where(np.abs(x - centre) <= half, 1.0, 0.0)
     load = np.zeros(K_soil.shape[0])
     load[soil.surface_dofs] = q * np.gradient(x)
     dofs = np.arange(soil.first_dof, soil.first_dof + soil.n_dof)

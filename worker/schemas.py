@@ -359,12 +359,14 @@ def check_run(s: ScenarioIn, speed_kmh: float, limits: dict[str, Any], at: str =
     if s.irregularity.kind == "psd":
         excited.append(s.irregularity.band_m()[0])
     top_hz = max([band_top_hz(limits), *(speed_ms / w for w in excited if w)])
+    step = f"{dt:g} s" if dt == s.solver.dt_s else (
+        f"{s.solver.dt_s:g} s (x{mirror.PREVIEW_DT_FACTOR:g} in a preview: {dt:g} s)")
     if dt >= 0.5 / top_hz:  # Nyquist: more than two steps a period of the top frequency
-        found.append(bad(f"{at}solver.dt_s", f"{dt:g} s is too coarse for the requested band "
+        found.append(bad(f"{at}solver.dt_s", f"{step} is too coarse for the requested band "
                          f"up to {top_hz:.1f} Hz (below {0.5 / top_hz:.3g} s){where}"))
     steps = n_steps(s.run.distance_m, speed_kmh, dt)
     if steps > s.solver.max_steps:
-        found.append(bad(f"{at}solver.dt_s", f"{dt:g} s needs {steps} steps over "
+        found.append(bad(f"{at}solver.dt_s", f"{step} needs {steps} steps over "
                          f"{s.run.distance_m:g} m, over solver.max_steps = "
                          f"{s.solver.max_steps}{where}"))
     window = limits.get("sperling_window_s", mirror.SPERLING_WINDOW_S)

@@ -13,6 +13,7 @@ import scipy.sparse.linalg as spla
 from solver.assembly import (
     beam_matrices,
     build_line_model,
+    extension_bed,
     girder_on_bearings,
     natural_frequencies_hz,
 )
@@ -166,3 +167,16 @@ def test_track_gravity_is_the_track_weight(model):
     assert np.all(model.track_gravity_N[m.girder.dofs.ravel()] == 0.0)
     slab_per_m = 0.5 * t.slab_density_kg_m3 * t.slab_width_m * t.slab_thickness_m
     assert m.slab.mass_kg_m[0] == pytest.approx(slab_per_m)  # half the slab per rail
+
+
+def test_soil_elements_longer_than_the_extension_bed_band_still_size_it():
+    """A 10 m soil element (the largest accepted) has no node within the band of one slab
+    length: the band widens to hold one, and the bed stays finite and of the same order."""
+    beds = []
+    for size in (10.0, 2.0):
+        model = build_line_model(LineSpec(), SolverSpec(soil_element_size_m=size))
+        soil = model.meshes.soil
+        K = model.stiffness()
+        beds.append(extension_bed(soil, K, 5.6)[0])
+    assert np.all(np.isfinite(beds)) and min(beds) > 0
+    assert 0.2 < beds[0] / beds[1] < 5.0

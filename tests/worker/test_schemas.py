@@ -61,3 +61,26 @@ def test_a_search_settlement_names_no_amplitude_but_a_pier_needs_its_pier():
     ThresholdSearchIn.model_validate({"settlements": [{"kind": "bending"}]})
     with pytest.raises(ValidationError, match="pier is required"):
         ThresholdSearchIn.model_validate({"settlements": [{"kind": "pier"}]})
+
+
+def _errors(body: dict) -> dict[str, str]:
+    with pytest.raises(ValidationError) as err:
+        ScenarioIn.model_validate(body)
+    return {(e.get("ctx") or {}).get("field") or ".".join(map(str, e["loc"])): e["msg"]
+            for e in err.value.errors()}
+
+
+def test_a_preview_is_checked_on_its_own_grid_and_says_so():
+    # 0.01 s is fine for the 40 Hz band at full fidelity; its preview step, 0.06 s, is not
+    ScenarioIn.model_validate({"solver": {"dt_s": 1e-2}, "run": {"distance_m": 2000}})
+    errors = _errors({"solver": {"dt_s": 1e-2, "fidelity": "preview"},
+                      "run": {"distance_m": 2000}})
+    assert "x6 in a preview: 0.06 s" in errors["solver.dt_s"]
+    assert "too coarse" in errors["solver.dt_s"]
+
+
+def test_a_preview_of_a_hanging_track_is_refused_naming_the_fidelity():
+    errors = _errors({"solver": {"fidelity": "preview", "separated_springs": "removed"}})
+    assert "full time step" in errors["solver.fidelity"]
+    ScenarioIn.model_validate({"solver": {"fidelity": "preview"}})
+    ScenarioIn.model_validate({"solver": {"separated_springs": "removed"}})
