@@ -79,16 +79,21 @@ def numeric(summary: dict[str, Any]) -> dict[str, float]:
 
 
 def compare(full: dict[str, Any], prev: dict[str, Any]) -> dict[str, Any]:
-    """Each index's relative difference (preview / full - 1), the rate's absolute one, and
-    whether the verdict and the governing index agree."""
-    f, p = numeric(full["summary"]), numeric(prev["summary"])
-    rel = {k: (p[k] / f[k] - 1.0) if f[k] else (0.0 if p[k] == 0 else float("inf"))
-           for k in f if k in p}
-    worst = max(rel, key=lambda k: abs(rel[k]))
-    return {"full": f, "preview": p, "relative": rel, "worst_index": worst,
-            "worst_relative": rel[worst], "rate_abs": p[RATE] - f[RATE],
+    """The two summaries and whether the verdict and the governing index agree."""
+    return {"full": numeric(full["summary"]), "preview": numeric(prev["summary"]),
             "same_verdict": full["summary"]["safe"] == prev["summary"]["safe"],
             "same_governing": full["summary"]["governing"] == prev["summary"]["governing"]}
+
+
+def judged(case: dict[str, Any]) -> dict[str, Any]:
+    """Against the targets: each index but the rate relative (preview / full - 1), the
+    largest of them, and the rate's absolute difference."""
+    f, p = case["full"], case["preview"]
+    rel = {k: (p[k] / f[k] - 1.0) if f[k] else (0.0 if p[k] == 0 else float("inf"))
+           for k in f if k in p and k != RATE}
+    worst = max(rel, key=lambda k: abs(rel[k]))
+    return {"relative": rel, "worst_index": worst, "worst_relative": rel[worst],
+            "rate_abs": p[RATE] - f[RATE], "rate_relative": p[RATE] / f[RATE] - 1.0}
 
 
 def run_cases(names: list[str]) -> dict[str, Any]:
@@ -104,15 +109,16 @@ def run_cases(names: list[str]) -> dict[str, Any]:
                "steps": [full["meta"]["steps"], prev["meta"]["steps"]],
                **compare(full, prev)}
         cases[name] = row
+        j = judged(row)
         print(f"{name}: x{row['speedup']:.1f} ({wall_f:.1f} / {wall_p:.1f} s), worst "
-              f"{row['worst_index']} {100 * row['worst_relative']:+.2f} %, rate "
-              f"{row['rate_abs']:+.4f}", flush=True)
+              f"{j['worst_index']} {100 * j['worst_relative']:+.2f} %, rate "
+              f"{j['rate_abs']:+.4f}", flush=True)
     return {"date": datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
             "load_average": os.getloadavg(), "cases": cases}
 
 
 def block(study: dict[str, Any]) -> str:
-    cases = study["cases"]
+    cases = {name: {**c, **judged(c)} for name, c in study["cases"].items()}
     speed = [c["speedup"] for c in cases.values()]
     worst = max(cases.values(), key=lambda c: abs(c["worst_relative"]))
     rate = max(abs(c["rate_abs"]) for c in cases.values())
@@ -126,14 +132,15 @@ def block(study: dict[str, Any]) -> str:
         "",
         f"- Wall ratio full / preview: {min(speed):.1f}x to {max(speed):.1f}x "
         f"(target >= {SPEEDUP_TARGET:g}x: {'met' if met_speed else 'not met'}).",
-        f"- Largest index difference: {100 * abs(worst['worst_relative']):.2f} % "
-        f"({worst['worst_index']}; target 2 %: {'met' if met_rel else 'not met'}); "
-        f"wheel-load reduction rate within {rate:.4f} (target 0.01: "
-        f"{'met' if rate <= RATE_ABS_TARGET else 'not met'}).",
+        f"- Largest difference of an index other than ΔP/P̄: "
+        f"{100 * abs(worst['worst_relative']):.2f} % ({worst['worst_index']}; target 2 %: "
+        f"{'met' if met_rel else 'not met'}); ΔP/P̄ within {rate:.4f} absolute (target "
+        f"0.01: {'met' if rate <= RATE_ABS_TARGET else 'not met'}; relative, at most "
+        f"{100 * max(abs(c['rate_relative']) for c in cases.values()):.1f} %).",
         f"- Same verdict in {sum(c['same_verdict'] for c in cases.values())} of {len(cases)} "
         f"cases, same governing index in {sum(c['same_governing'] for c in cases.values())}.",
         "",
-        "| case | full, s | preview, s | ratio | DOFs full / preview | worst index | "
+        "| case | full, s | preview, s | ratio | DOFs full / preview | worst other index | "
         "difference | ΔP/P̄ full / preview |",
         "|---|---|---|---|---|---|---|---|",
     ]

@@ -13,8 +13,9 @@ summary indices come back in seconds. It coarsens the request's own discretisati
 * the soil elements' height by ``PREVIEW.soil_height_factor`` (2: 1.0 m layers of
   elements under 0.5 m ones along the track). Their length along the track is kept:
   the soil surface under the base plates is where the soil's peak displacement is read
-  and the wheel loads enter the ground, and coarsening it moves that index by 3 %
-  (bench/bench_preview.py); the depth carries smooth fields;
+  and the wheel loads enter the ground, and coarsening it to 0.75-1.0 m moved that index
+  by 1.4-3.1 % in a trial on two seed cases (docs/model.md); the depth carries smooth
+  fields;
 * the girders' beam elements by ``PREVIEW.girder_factor`` (2: 2 m cubic elements on a
   31 m span, whose first two modes they still give to well under 0.1 %).
 
@@ -24,7 +25,9 @@ every index within 2 % (the wheel-load reduction rate within 0.01).
 
 A hanging track (``separated_springs = "removed"``) needs its touch-downs resolved by the
 step (``solver.coupling.check_gap_resolution``: the piece's stiffness against the step's
-grows as dt^2), so the preview does not offer it.
+grows as dt^2), and the S-transform its 250-500 Hz band, so the preview offers neither; a
+threshold search is a number to act on and runs at full fidelity only. A preview result
+carries the warning ``preview_fidelity``.
 """
 
 from __future__ import annotations
@@ -57,7 +60,7 @@ class Discretisation:
     fidelity: str
     dt_s: float
     soil_element_size_m: float  # along the track
-    soil_element_height_m: float
+    soil_element_height_m: float  # the largest: each layer is divided evenly
     girder_element_length_m: float
     rail_elements_per_bay: int
 
@@ -95,3 +98,13 @@ def discretisation(solver) -> Discretisation:
     return replace(full, fidelity="preview", dt_s=solver.dt_s * c.dt_factor,
                    soil_element_height_m=solver.soil_element_size_m * c.soil_height_factor,
                    girder_element_length_m=solver.girder_element_length_m * c.girder_factor)
+
+
+def preview_warning(grid: Discretisation) -> dict[str, str]:
+    """The result's warning that a verdict came from the preview's grid."""
+    return {"code": "preview_fidelity",
+            "message": f"a preview: the same model on a coarser grid (time step "
+                       f"{grid.dt_s:g} s, soil elements up to {grid.soil_element_height_m:g} m "
+                       f"deep, girder elements up to {grid.girder_element_length_m:g} m); its "
+                       "indices are meant to be within 2 % of a full run's (bench/RESULTS.md), "
+                       "a decision needs the full run"}

@@ -32,7 +32,7 @@ from solver.contact import (
 )
 from solver.coverage import coverage_warnings
 from solver.errors import InvalidModelError, ResourceLimitError, SingularSystemError
-from solver.fidelity import discretisation
+from solver.fidelity import discretisation, preview_warning
 from solver.integrate import (
     NEWMARK,
     Factor,
@@ -401,6 +401,10 @@ def prepare_run(scenario: Scenario) -> RunSetup:
 def simulate(scenario: Scenario, progress: Callable[[float], None] | None = None) -> dict:
     """One coupled run of a scenario: the SPEC section 3.2 result as plain JSON."""
     started = time.perf_counter()
+    grid = discretisation(scenario.solver)
+    if grid.fidelity == "preview" and scenario.outputs.s_transform:
+        raise InvalidModelError("outputs.s_transform: the 250-500 Hz band needs the full time "
+                                "step; a preview does not resolve it", field="outputs.s_transform")
     setup = prepare_run(scenario)
     result = run_dynamics(setup.model, setup.profile, setup.geometry,
                           newmark=scenario.solver.newmark, field_every=field_every(scenario),
@@ -427,6 +431,9 @@ def answer(scenario: Scenario, setup: RunSetup, result: DynamicResult, wall_s: f
     doc["warnings"] = coverage_warnings(
         scenario.settlement, scenario.line, geometry.x_front_start_m, geometry.direction,
         geometry.distance_m, float(model.train.wheel_offset_m.max()))
+    grid = discretisation(scenario.solver)
+    if grid.fidelity == "preview":
+        doc["warnings"].append(preview_warning(grid))
     if out.time_histories:
         doc["time_histories"] = time_histories(result, out.decimate)
     doc["settlement_profile"] = _settlement_profile(mapping)
@@ -445,7 +452,7 @@ def answer(scenario: Scenario, setup: RunSetup, result: DynamicResult, wall_s: f
                       "shared_prefix_steps": int(counters.get("shared_prefix_steps", 0)),
                       "factorization": counters.get("factorization", ""),
                       "structure": dict(structure.info),
-                      "discretisation": discretisation(scenario.solver).to_json()}
+                      "discretisation": grid.to_json()}
     gaps = {k: counters[k] for k in ("gap_contacts", "gap_rank_max", "gap_closed_max",
                                      "gap_outside_max_m", "gap_resolved_steps")
             if k in counters}

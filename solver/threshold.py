@@ -782,6 +782,10 @@ def _check_spec(spec: ThresholdSearchSpec) -> None:
         if s.kind == "pier" and (s.pier is None or not 1 <= s.pier <= n_piers):
             raise InvalidModelError(f"settlements[{i}].pier: must be 1..{n_piers}",
                                     field=f"settlements[{i}].pier")
+    if spec.base.solver.fidelity != "full":
+        raise InvalidModelError("base.solver.fidelity: a threshold is searched at full "
+                                "fidelity (a preview is for what-if runs)",
+                                field="base.solver.fidelity")
     if spec.n_realizations < 1:
         raise InvalidModelError("n_realizations must be at least 1", field="n_realizations")
     if spec.n_realizations > 1 and spec.base.irregularity.kind != "psd":

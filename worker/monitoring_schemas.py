@@ -40,7 +40,7 @@ from worker.estimate import (
     structure_dofs,
 )
 from worker.field_docs import Doc, document
-from worker.schemas import ScenarioIn, Strict, bad
+from worker.schemas import PREVIEW_NOT_A_THRESHOLD, ScenarioIn, Strict, bad
 
 MIN_SURVEYS = mirror.MIN_SURVEYS  # solver.monitoring.MIN_SURVEYS
 COLUMNS = ("point", "date", "settlement_mm")
@@ -123,6 +123,8 @@ class MonitoringIn(Strict):
     def _on_the_line(self) -> MonitoringIn:
         if self.standard not in mirror.STANDARDS:
             raise bad("standard", f"unknown standard (known: {', '.join(mirror.STANDARDS)})")
+        if self.base.solver.fidelity == "preview":
+            raise bad("base.solver.fidelity", PREVIEW_NOT_A_THRESHOLD)
         line = self.base.line
         n_piers = line.bridge.spans + 1
         end = line.bridge.spans * line.bridge.span_length_m + line.subgrade_length_m

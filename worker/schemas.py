@@ -381,11 +381,18 @@ def check_run(s: ScenarioIn, speed_kmh: float, limits: dict[str, Any], at: str =
         raise_all(found, "ScenarioIn")
 
 
+PREVIEW_NOT_A_THRESHOLD = ("a threshold is a number to act on: it is searched at full "
+                           "fidelity (a preview is for what-if runs)")
+
+
 def check_scenario(s: ScenarioIn, at: str = "") -> None:
     """Raise the field-naming errors of a scenario that makes no physical sense or that the
     solver would refuse (see the module docstring), all at once; ``at`` prefixes the field
     paths (``"base."`` in a search)."""
     found: list[PydanticCustomError] = []
+    if s.solver.fidelity == "preview" and s.outputs.s_transform:
+        found.append(bad(f"{at}outputs.s_transform", "the S-transform's 250-500 Hz band needs "
+                         "the full time step; a preview does not resolve it"))
     if s.solver.fidelity == "preview" and s.solver.separated_springs == "removed":
         found.append(bad(f"{at}solver.fidelity", "the preview keeps every interlayer spring; a "
                          "hanging track (separated_springs 'removed') needs the full time step "
@@ -509,6 +516,8 @@ class ThresholdSearchIn(Strict):
         if self.standard not in mirror.STANDARDS:
             found.append(bad("standard", f"unknown standard (known: "
                              f"{', '.join(mirror.STANDARDS)})"))
+        if self.base.solver.fidelity == "preview":
+            found.append(bad("base.solver.fidelity", PREVIEW_NOT_A_THRESHOLD))
         if self.n_realizations > 1 and self.base.irregularity.kind != "psd":
             found.append(bad("n_realizations", "more than one realisation needs a random "
                              "irregularity (base.irregularity.kind = 'psd')"))

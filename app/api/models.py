@@ -107,7 +107,8 @@ class CodeCheck(Open):
 class ResultWarning(Open):
     """Something the verdict does not cover (solver.coverage)."""
 
-    code: str = Field(description="run_misses_settled_zone | run_misses_transition")
+    code: str = Field(description="run_misses_settled_zone | run_misses_transition | "
+                      "preview_fidelity")
     message: str
 
 

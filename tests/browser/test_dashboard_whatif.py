@@ -22,7 +22,8 @@ pytestmark = [
 ]
 
 # the verdict test's coarse short line (runs of seconds), its run over the settled pier
-SCENARIO = {**VERDICT_SCENARIO, "run": {"distance_m": 30.0, "start_m": 20.0}}
+SCENARIO = {**VERDICT_SCENARIO, "run": {"distance_m": 30.0, "start_m": 20.0},
+            "speed_kmh": 352}  # off the slider's 5 km/h grid: kept as it is
 
 
 def _slide(page, key: str, value: float) -> None:
@@ -42,9 +43,11 @@ def test_sliders_drive_preview_verdicts_and_a_full_run(dashboard):
     page.on("request", requests.append)
     dashboard.open("?poll_ms=100")
     dashboard.load_request("simulation", SCENARIO)
-    # the sliders take the form's values (speed: the service's default)
+    # the sliders take the form's values, off their grid as they are (transition: the
+    # service's default)
     assert page.input_value("input[data-whatif='amplitude_mm']") == "20"
-    assert page.input_value("input[data-whatif='speed_kmh']") == "350"
+    assert page.input_value("input[data-whatif='speed_kmh']") == "352"
+    assert page.inner_text("output[data-whatif='speed_kmh']") == "352 km/h"
     assert page.inner_text("output[data-whatif='length_m']") == "20 m"
 
     _slide(page, "amplitude_mm", 5)
@@ -55,7 +58,9 @@ def test_sliders_drive_preview_verdicts_and_a_full_run(dashboard):
     assert body["solver"]["fidelity"] == "preview"
     assert body["settlement"]["amplitude_mm"] == 5
     assert body["outputs"]["time_histories"] is False
-    assert body["line"]["bridge"]["spans"] == 2  # the rest of the form, as it is
+    # the sliders not moved leave the form's values: the rest of the form as it is
+    assert body["speed_kmh"] == 352 and "transition" not in body["line"]
+    assert body["line"]["bridge"]["spans"] == 2
     job = page.get_attribute("#whatif-verdict", "data-job")
     result = page.evaluate("id => fetch(`/v1/simulations/${id}/result`).then(r => r.json())", job)
     assert result["meta"]["discretisation"]["fidelity"] == "preview"
@@ -66,6 +71,12 @@ def test_sliders_drive_preview_verdicts_and_a_full_run(dashboard):
     assert f"{rate:.3g}" in page.inner_text(
         "#whatif-verdict li[data-index='wheel_load_reduction_rate_max']")
     assert page.locator("#job-list li.job").count() == 0  # previews stay out of the job list
+    assert any(w["code"] == "preview_fidelity" for w in result["warnings"])
+
+    # an edit of the form: the sliders follow it and the verdict shown is no longer its own
+    page.fill("[data-field='settlement.amplitude_mm']", "7")
+    assert page.get_attribute("#whatif-verdict", "data-state") == "stale"
+    assert page.input_value("input[data-whatif='amplitude_mm']") == "7"
 
     # two moves in a row: only the newest counts; a superseded running preview is cancelled
     before = len(_posted(requests))
@@ -94,7 +105,7 @@ def test_sliders_drive_preview_verdicts_and_a_full_run(dashboard):
     page.click("#whatif-full")
     page.wait_for_function("document.querySelectorAll('#job-list li.job').length === 1")
     full = _posted(requests)[-1]
-    assert full["speed_kmh"] == 250 and full["settlement"]["amplitude_mm"] == 5
+    assert full["speed_kmh"] == 250 and full["settlement"]["amplitude_mm"] == 7
     assert full.get("solver", {}).get("fidelity", "full") == "full"
     assert page.input_value("[data-field='speed_kmh']") == "250"
     status, _ = dashboard.follow_progress()

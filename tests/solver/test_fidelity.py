@@ -16,8 +16,9 @@ from solver.assembly import build_line_model, girder_on_bearings, natural_freque
 from solver.errors import InvalidModelError
 from solver.fidelity import PREVIEW, discretisation
 from solver.materials import SOIL_LAYERS, track_parameters
-from solver.scenario import LineSpec, SolverSpec, scenario_from_dict
+from solver.scenario import LineSpec, SolverSpec, scenario_from_dict, threshold_search_from_dict
 from solver.simulate import simulate
+from solver.threshold import plan_units
 
 # a short run on a coarse line: the wheels cross the abutment settled 10 mm
 SMALL = {"line": {"bridge": {"spans": 2}, "subgrade_length_m": 40.0},
@@ -57,7 +58,7 @@ def test_the_preview_model_is_the_same_model_on_the_coarser_grid():
     prev = build_line_model(line, SolverSpec(fidelity="preview"))
     fs, ps = full.meshes.soil, prev.meshes.soil
     np.testing.assert_array_equal(fs.x_nodes_m, ps.x_nodes_m)
-    assert np.diff(ps.z_nodes_m).max() <= 2 * 0.5 + 1e-9 < 2 * np.diff(fs.z_nodes_m).max() + 0.1
+    assert np.diff(fs.z_nodes_m).max() <= 0.5 + 1e-9 < np.diff(ps.z_nodes_m).max() <= 1.0 + 1e-9
     rows = [sum(math.ceil(la.thickness_m / h - 1e-9) for la in SOIL_LAYERS) for h in (0.5, 1.0)]
     assert (fs.shape[0], ps.shape[0]) == tuple(rows)
     assert ps.z_nodes_m[-1] == pytest.approx(fs.z_nodes_m[-1])  # same depth, same layers
@@ -105,8 +106,24 @@ def test_a_preview_run_is_the_solver_on_the_preview_grid_and_says_so():
     assert prev["meta"]["steps"] == pytest.approx(full["meta"]["steps"] / PREVIEW.dt_factor,
                                                   abs=1)
     assert prev["meta"]["dofs"] < full["meta"]["dofs"]
+    assert [w["code"] for w in prev["warnings"]] == [w["code"] for w in full["warnings"]] + [
+        "preview_fidelity"]
+    assert not any(w["code"] == "preview_fidelity" for w in full["warnings"])
     # the same physics: the wheel-load indices agree closely even on this coarse line
     for key in ("wheel_rail_force_max_kN", "wheel_rail_force_min_kN", "carbody_acc_max_ms2"):
         assert prev["summary"][key] == pytest.approx(full["summary"][key], rel=0.05), key
     assert prev["summary"]["wheel_load_reduction_rate_max"] == pytest.approx(
         full["summary"]["wheel_load_reduction_rate_max"], abs=0.02)
+
+
+def test_a_preview_s_transform_or_threshold_search_is_refused_naming_the_field():
+    body = {**SMALL, "solver": {**SMALL["solver"], "fidelity": "preview"},
+            "outputs": {"time_histories": False, "s_transform": True}}
+    with pytest.raises(InvalidModelError) as err:
+        simulate(scenario_from_dict(body))
+    assert err.value.field == "outputs.s_transform"
+    search = {"base": {"solver": {"fidelity": "preview"}}, "speeds_kmh": [350],
+              "settlements": [{"kind": "pier", "pier": 6}], "transition_lengths_m": [20]}
+    with pytest.raises(InvalidModelError) as err:
+        plan_units(threshold_search_from_dict(search))
+    assert err.value.field == "base.solver.fidelity"

@@ -9,6 +9,7 @@ from pydantic import ValidationError
 
 from solver import scenario as sc
 from solver.scenario import Scenario, ThresholdSearchSpec, scenario_from_dict, to_dict
+from worker.monitoring_schemas import MonitoringIn
 from worker.schemas import ScenarioIn, ThresholdSearchIn, scenario_payload
 
 PAIRS = [("VehicleSpec", "VehicleIn"), ("TrainSpec", "TrainIn"), ("BridgeSpec", "BridgeIn"),
@@ -84,3 +85,18 @@ def test_a_preview_of_a_hanging_track_is_refused_naming_the_fidelity():
     assert "full time step" in errors["solver.fidelity"]
     ScenarioIn.model_validate({"solver": {"fidelity": "preview"}})
     ScenarioIn.model_validate({"solver": {"separated_springs": "removed"}})
+
+
+def test_a_preview_s_transform_a_preview_threshold_or_monitoring_is_refused():
+    errors = _errors({"solver": {"fidelity": "preview"}, "outputs": {"s_transform": True}})
+    assert "full time step" in errors["outputs.s_transform"]
+    search = {"base": {"solver": {"fidelity": "preview"}}, "speeds_kmh": [350],
+              "settlements": [{"kind": "pier", "pier": 6}], "transition_lengths_m": [20]}
+    with pytest.raises(ValidationError) as err:
+        ThresholdSearchIn.model_validate(search)
+    fields = [(e.get("ctx") or {}).get("field") for e in err.value.errors()]
+    assert fields == ["base.solver.fidelity"]
+    surveys = [{"date": f"2025-0{m}-01", "settlement_mm": 0.5 * m} for m in range(1, 7)]
+    with pytest.raises(ValidationError, match="searched at full fidelity"):
+        MonitoringIn.model_validate({"base": {"solver": {"fidelity": "preview"}},
+                                     "points": [{"pier": 6, "surveys": surveys}]})
