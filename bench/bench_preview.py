@@ -124,11 +124,16 @@ def block(study: dict[str, Any]) -> str:
     rate = max(abs(c["rate_abs"]) for c in cases.values())
     met_speed = min(speed) >= SPEEDUP_TARGET
     met_rel = all(abs(c["worst_relative"]) <= REL_TARGET for c in cases.values())
+    runs = study.get("runs") or [{"date": study["date"], "load_average": study["load_average"],
+                                  "cases": sorted(cases)}]
+    when = "; ".join(f"{r['date']} ({len(r['cases'])} cases, load average at the end "
+                     f"{r['load_average'][0]:.1f})" for r in runs)
     lines = [
-        f"Measured {study['date']} by `python bench/bench_preview.py` (one process, full then "
-        f"preview for each case after a warm-up of both; load average at the end "
-        f"{study['load_average'][0]:.1f}). Preview: the time step x6, the soil elements' "
-        "height x2 and the girder elements x2 of the request's (solver/fidelity.py).",
+        f"Measured by `python bench/bench_preview.py` (one process, full then preview for each "
+        f"case after a warm-up of both): {when}. Preview: the time step x6, the soil elements' "
+        "height x2 and the girder elements x2 of the request's (solver/fidelity.py). The "
+        "machine was shared with a threshold study on both cores, so each pair ran under the "
+        "same contention but the walls vary from pair to pair.",
         "",
         f"- Wall ratio full / preview: {min(speed):.1f}x to {max(speed):.1f}x "
         f"(target >= {SPEEDUP_TARGET:g}x: {'met' if met_speed else 'not met'}).",
@@ -159,11 +164,20 @@ def main() -> None:
     ap.add_argument("--record", action="store_true", help="write the bench/RESULTS.md block")
     ap.add_argument("--rewrite", action="store_true",
                     help="only rewrite the block from bench/preview.json")
+    ap.add_argument("--merge", action="store_true",
+                    help="put the cases run into bench/preview.json, keeping the others")
     args = ap.parse_args()
     if args.rewrite:
         study = json.loads(OUT.read_text())
     else:
         study = run_cases(args.cases or simulation_examples())
+        if args.merge and OUT.exists():
+            old = json.loads(OUT.read_text())
+            runs = old.get("runs", [{"date": old["date"], "load_average": old["load_average"],
+                                     "cases": sorted(old["cases"])}])
+            runs.append({"date": study["date"], "load_average": study["load_average"],
+                         "cases": sorted(study["cases"])})
+            study = {**old, "cases": {**old["cases"], **study["cases"]}, "runs": runs}
         OUT.write_text(json.dumps(study, indent=1) + "\n")
     text = block(study)
     print(text)

@@ -106,5 +106,6 @@ def preview_warning(grid: Discretisation) -> dict[str, str]:
             "message": f"a preview: the same model on a coarser grid (time step "
                        f"{grid.dt_s:g} s, soil elements up to {grid.soil_element_height_m:g} m "
                        f"deep, girder elements up to {grid.girder_element_length_m:g} m); its "
-                       "indices are meant to be within 2 % of a full run's (bench/RESULTS.md), "
-                       "a decision needs the full run"}
+                       "indices came within 2.4 % of a full run's (the wheel-load reduction "
+                       "rate within 0.009) on the seed's examples (bench/RESULTS.md); a "
+                       "decision needs the full run"}

@@ -134,7 +134,7 @@ class SolverSpec:
     # springs in the dynamic run")
     separated_springs: Literal["kept", "removed"] = "kept"
     # "full": the discretisation above; "preview": a coarser one of the same model for
-    # what-if, summary indices within 2 % of the full run's (solver.fidelity, bench/)
+    # what-if (solver.fidelity; how close it comes: bench/bench_preview.py, bench/RESULTS.md)
     fidelity: Literal["full", "preview"] = "full"
 
 

@@ -92,8 +92,9 @@ FIELD_DOCS: dict[str, dict[str, Doc]] = {
                               "and touches down).", None, "kept"),
         "fidelity": ("full: the discretisation above; preview: the same model on a coarser "
                      "grid (time step x6, soil element height x2, girder elements x2) for "
-                     "what-if, summary indices within 2 % of the full run's on the seed's "
-                     "examples.", None, "full"),
+                     "what-if; on the seed's 19 examples its indices came within 2.4 % of "
+                     "the full run's (the wheel-load reduction rate within 0.009). Not for "
+                     "threshold searches, monitoring or the S-transform.", None, "full"),
     },
     "OutputIn": {
         "time_histories": ("Include the time histories in the result.", None, True),
