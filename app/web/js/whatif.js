@@ -10,9 +10,9 @@ import { clone, setPath } from "./form.js";
 import { indexValue } from "./results.js";
 
 export const SLIDERS = [
-  { key: "speed_kmh", path: "speed_kmh", label: "Speed", unit: "km/h", min: 160, max: 420, step: 5 },
-  { key: "amplitude_mm", path: "settlement.amplitude_mm", label: "Settlement", unit: "mm", min: 0, max: 60, step: 0.5 },
-  { key: "length_m", path: "line.transition.length_m", label: "Transition length", unit: "m", min: 10, max: 60, step: 1 },
+  { key: "speed_kmh", path: "speed_kmh", unit: "km/h", min: 160, max: 420, step: 5 },
+  { key: "amplitude_mm", path: "settlement.amplitude_mm", unit: "mm", min: 0, max: 60, step: 0.5 },
+  { key: "length_m", path: "line.transition.length_m", unit: "m", min: 10, max: 60, step: 1 },
 ];
 const NAMES = {
   wheel_load_reduction_rate: "ΔP/P̄",
@@ -134,7 +134,11 @@ export class WhatIf {
   cancelPending() {
     const p = this.pending;
     this.pending = null;
-    if (p) this.api.cancel("simulation", p.id).catch((err) => this.note(`preview ${p.id} not cancelled: ${err.message}`));
+    if (p) this.cancel(p.id);
+  }
+
+  cancel(id) {
+    this.api.cancel("simulation", id).catch((err) => this.note(`preview ${id} not cancelled: ${err.message}`));
   }
 
   note(text) {
@@ -150,10 +154,7 @@ export class WhatIf {
     const current = () => seq === this.seq;
     try {
       const created = await this.api.submit("simulation", previewBody(this.form.build(), this.values()));
-      if (!current()) { // superseded while it was being submitted
-        this.api.cancel("simulation", created.id).catch((err) => this.note(`preview ${created.id} not cancelled: ${err.message}`));
-        return;
-      }
+      if (!current()) { this.cancel(created.id); return; } // superseded while being submitted
       this.pending = { id: created.id, seq };
       for (;;) {
         await new Promise((r) => setTimeout(r, this.pollMs));
