@@ -7,9 +7,11 @@ settled pier, or the base plate's bed on the settled soil surface, so a
 piece's compression is ``g·u - s``. Compression-only pieces (CA mortar, base
 plate on girder / soil / bed) that would go into tension are removed, and
 removed pieces whose gap closes come back: an active-set (semi-smooth
-Newton) iteration on the piecewise-linear system (seed eqs. 20-23), one
-sparse LU per active set, until no piece changes state and the residual is
-below ``RESIDUAL_TOL``. The abutment's back wall, unless tied, is a contact
+Newton) iteration on the piecewise-linear system (seed eqs. 20-23) until no
+piece changes state and the residual is below ``RESIDUAL_TOL``. Each active set is
+solved with one factor of the all-active line and a low-rank correction for the
+pieces that differ from it (:class:`LowRankStatics`); the reference path factorises
+every active set (one sparse LU each). The abutment's back wall, unless tied, is a contact
 with Coulomb friction (:class:`solver.boundary.WallContact`) whose open / stick /
 slide states join the same iteration. The undisturbed line is solved the same
 way, and every output is the change from it (downward and compression positive).
@@ -21,6 +23,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg as la
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy.typing import ArrayLike, NDArray
@@ -30,6 +33,7 @@ from solver.boundary import WallContact
 from solver.elements.beam import hermite_shape
 from solver.elements.springs import KIND_NAMES, Pieces
 from solver.errors import ConvergenceError, InvalidModelError, SingularSystemError
+from solver.factor import Factor
 from solver.scenario import Scenario, SettlementSpec, to_dict
 
 RESIDUAL_TOL = 1e-8  # SPEC §2.2 / issue 2: relative equilibrium residual
@@ -115,14 +119,19 @@ class _WallLaw:
         t = self.has_t
         state[self.wall.tangential[t]] = ~self.open[t] & (self.slip[t] == 0)
 
+    def sliding(self) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
+        """The sliding ties' coupling ``-Σ a g_t g_nᵀ``: (tangential pieces, normal pieces, a)."""
+        w = self.wall
+        sliding = self.has_t & (self.slip != 0) & ~self.open
+        a = (self.slip[sliding] * w.friction * self.k_n[sliding]).astype(float)
+        return w.tangential[sliding], w.normal[sliding], a
+
     def terms(self) -> tuple[sp.csr_array, NDArray[np.float64]]:
         """(dK, dF): the sliding ties' coupling to the normal rows and the given forces."""
         G, w = self.pieces.G, self.wall
         sliding = self.has_t & (self.slip != 0) & ~self.open
-        g_t = G[w.tangential[sliding]]
-        g_n = G[w.normal[sliding]]
-        a = (self.slip[sliding] * w.friction * self.k_n[sliding]).astype(float)
-        dK = sp.csr_array(-(g_t.T @ sp.diags_array(a) @ g_n))
+        t, n, a = self.sliding()
+        dK = sp.csr_array(-(G[t].T @ sp.diags_array(a) @ G[n]))
         given = np.zeros(self.pieces.n)
         given[w.normal] = np.where(self.open, w.normal_force_N, 0.0)
         given[w.tangential[sliding]] = self.slip[sliding] * w.friction * w.normal_force_N[sliding]
@@ -165,15 +174,138 @@ def _factor_any(K: sp.sparray, symmetric: bool) -> spla.SuperLU:
         raise SingularSystemError(f"static system could not be factorised: {err}") from err
 
 
+# Assumption: an active set more than this many pieces away from the reference state is
+# solved by its own factor. The low-rank solve then holds an (n_dof, r) block, 42 MB at the
+# default model's 8 750 DOFs; the settled states of the seed's cases differ by a few tens.
+LOWRANK_MAX = 600
+REFINE_MAX = 4  # refinement steps of a low-rank solve (each one solve with the reference)
+# A low-rank solve is kept when its residual is this far inside RESIDUAL_TOL, else the active
+# set is solved by its own factor (the direct path), so the iteration sees the same answer.
+LOWRANK_MARGIN = 1e-2
+
+
+class LowRankStatics:
+    """Solves the active-set systems with one factor of a reference state (Woodbury).
+
+    Each active set's matrix is ``K_ref + U Vᵀ``: ``K_ref`` that of every piece active and
+    no wall tie sliding; a column ``g_j`` of ``U`` per piece whose stiffness differs from
+    it, with the row ``(k_j - k_ref,j) g_j`` of ``Vᵀ``, to which a sliding wall tie adds
+    ``-a g_n`` (:meth:`_WallLaw.sliding`). Then ``K⁻¹ b = y - Z S⁻¹ Vᵀ y`` with
+    ``y = K_ref⁻¹ b``, ``Z = K_ref⁻¹ U`` (one solve per piece, kept over the iterations and
+    over the undisturbed and settled solves of a mapping) and the small capacitance matrix
+    ``S = I + Vᵀ Z``. The active-set iteration changes a few pieces at a time, so it needs
+    one sparse factor instead of one per active set. A solve is refined against the active
+    set's own matrix (:func:`_refined`); one whose residual stays above
+    ``LOWRANK_MARGIN * RESIDUAL_TOL``, or a set more than ``LOWRANK_MAX`` pieces away, is
+    left to the direct path (``None``).
+    """
+
+    def __init__(self, K0: sp.sparray, pieces: Pieces) -> None:
+        self.G = sp.csr_array(pieces.G)
+        self.k_ref = pieces.k_N_m.astype(float)
+        self.factor = Factor(K0 + self.G.T @ sp.diags_array(self.k_ref) @ self.G)
+        self.n = int(self.G.shape[1])
+        # per piece met so far (its column c): Zt[c] = K_ref⁻¹ g_j, H[c, c'] = g_j·K_ref⁻¹ g_j'
+        self._Zt = np.empty((0, self.n))
+        self._H = np.empty((0, 0))
+        self._piece = np.empty(0, dtype=np.int64)  # column -> piece
+        self._col = np.full(pieces.n, -1, dtype=np.int64)  # piece -> its column (-1: none)
+        self._used = 0
+
+    @property
+    def columns_solved(self) -> int:
+        return self._used
+
+    def _columns(self, pieces: NDArray[np.int64]) -> NDArray[np.int64]:
+        new = np.unique(pieces[self._col[pieces] < 0])
+        if new.size:
+            used, k = self._used, new.size
+            block = self.factor.solve(self.G[new].T.toarray())  # (n, k)
+            if used + k > self._Zt.shape[0]:
+                cap = max(2 * self._Zt.shape[0], used + k, 32)
+                Zt, H = np.empty((cap, self.n)), np.empty((cap, cap))
+                Zt[:used], H[:used, :used] = self._Zt[:used], self._H[:used, :used]
+                self._Zt, self._H = Zt, H
+                self._piece = np.concatenate([self._piece[:used], np.zeros(cap - used, np.int64)])
+            self._Zt[used:used + k] = block.T
+            self._piece[used:used + k] = new
+            self._col[new] = np.arange(used, used + k)
+            self._used = used + k
+            cross = self.G[self._piece[:used + k]] @ block  # (used + k, k); H is symmetric
+            self._H[:used + k, used:used + k] = cross
+            self._H[used:used + k, :used] = cross[:used].T
+        return self._col[pieces]
+
+    def solver(self, ka: NDArray[np.float64],
+               sliding: tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]] | None
+               ) -> Callable[[NDArray[np.float64]], NDArray[np.float64]] | None:
+        """``b -> K⁻¹ b`` for the active set with piece stiffnesses ``ka`` (None: too far)."""
+        changed = np.flatnonzero(ka != self.k_ref)
+        t, nrm, a = sliding if sliding is not None else (changed[:0], changed[:0], np.zeros(0))
+        if np.unique(np.concatenate([changed, t])).size > LOWRANK_MAX:
+            return None
+        if changed.size == 0 and t.size == 0:
+            return self.factor.solve
+        self._columns(np.concatenate([changed, t, nrm]))
+        used = self._used
+        # U's columns: the changed pieces, then the sliding ties; Vᵀ's rows in column space
+        ucols = self._col[np.concatenate([changed, t])]
+        r = ucols.size
+        Vt = sp.csr_array((np.concatenate([ka[changed] - self.k_ref[changed], -a]),
+                           (np.arange(r), self._col[np.concatenate([changed, nrm])])),
+                          shape=(r, used))
+        S = np.eye(r) + Vt @ self._H[:used][:, ucols]
+        try:
+            lu = la.lu_factor(S, check_finite=True)
+        except (ValueError, la.LinAlgError):
+            return None
+        if np.min(np.abs(np.diag(lu[0]))) == 0.0:
+            return None
+        Zt, Gu = self._Zt[:used], self.G[self._piece[:used]]
+
+        def solve(b: NDArray[np.float64]) -> NDArray[np.float64]:
+            y = self.factor.solve(b)
+            x = np.zeros(used)
+            np.add.at(x, ucols, la.lu_solve(lu, Vt @ (Gu @ y)))
+            return y - x @ Zt
+        return solve
+
+
+def _refined(solve: Callable[[NDArray[np.float64]], NDArray[np.float64]], K: sp.sparray,
+             F: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
+    """u with K u = F by ``solve`` and iterative refinement; (u, relative residual)."""
+    scale = max(float(np.linalg.norm(F)), 1e-300)
+    u = solve(F)
+    r = F - K @ u
+    res = float(np.linalg.norm(r)) / scale
+    for _ in range(REFINE_MAX):
+        if not np.isfinite(res):
+            break
+        du = solve(r)
+        u_new = u + du
+        r_new = F - K @ u_new
+        res_new = float(np.linalg.norm(r_new)) / scale
+        if not res_new < res:
+            break
+        improved = res_new < 0.5 * res
+        u, r, res = u_new, r_new, res_new
+        if not improved:
+            break
+    return u, res
+
+
 def solve_contact(K0: sp.sparray, pieces: Pieces, load_N: NDArray[np.float64],
                   gap_m: NDArray[np.float64] | None = None,
                   active: NDArray[np.bool_] | None = None,
-                  wall: WallContact | None = None) -> ContactSolution:
+                  wall: WallContact | None = None,
+                  lowrank: LowRankStatics | None = None) -> ContactSolution:
     """Equilibrium of ``K0 u + Gᵀ k_a (G u - s) = F`` with compression-only pieces.
 
     K0 : (n, n) stiffness without pieces; load_N : (n,); gap_m : (n_pieces,) imposed
     gaps s (default 0); active : initial state (default all active); wall : the abutment
-    wall's contact law (its pieces' state is the law's, whatever ``active`` says).
+    wall's contact law (its pieces' state is the law's, whatever ``active`` says);
+    lowrank : solve each active set by :class:`LowRankStatics` of these ``K0`` and pieces
+    (None: one sparse LU per active set, the reference path).
     """
     s = np.zeros(pieces.n) if gap_m is None else np.asarray(gap_m, dtype=float)
     state = np.ones(pieces.n, dtype=bool) if active is None else np.asarray(active, bool).copy()
@@ -192,9 +324,17 @@ def solve_contact(K0: sp.sparray, pieces: Pieces, load_N: NDArray[np.float64],
         if law is not None:
             dK, dF = law.terms()
             K, F = K + dK, F + dF
-        lu = _factor_any(K, law is None or not law.slip.any())
-        u = lu.solve(F)
-        u += lu.solve(F - K @ u)  # one step of iterative refinement (penalty-stiff layers)
+        fast = None if lowrank is None else lowrank.solver(
+            ka, None if law is None else law.sliding())
+        u = None
+        if fast is not None:
+            u, res = _refined(fast, K, F)
+            if not res <= LOWRANK_MARGIN * RESIDUAL_TOL:
+                u = None  # not accurate enough: this active set's own factor
+        if u is None:
+            lu = _factor_any(K, law is None or not law.slip.any())
+            u = lu.solve(F)
+            u += lu.solve(F - K @ u)  # one step of iterative refinement (penalty-stiff layers)
         if not np.all(np.isfinite(u)):
             raise SingularSystemError("static solution is not finite (a floating part?)")
         e = pieces.G @ u - s
@@ -417,9 +557,14 @@ def _slipping(solution: ContactSolution) -> NDArray[np.bool_]:
 def solve_mapping(model: LineModel, settlement: SettlementSpec) -> MappingResult:
     """Rail, slab, base-plate and girder deformation and fastener forces due to a settlement."""
     gap = settlement_gaps(model, settlement)
-    base = solve_contact(model.K_elements, model.pieces, model.track_gravity_N, wall=model.wall)
+    try:  # one factor for every active set of both solves (the direct path if it fails)
+        lowrank: LowRankStatics | None = LowRankStatics(model.K_elements, model.pieces)
+    except SingularSystemError:
+        lowrank = None
+    base = solve_contact(model.K_elements, model.pieces, model.track_gravity_N, wall=model.wall,
+                         lowrank=lowrank)
     settled = solve_contact(model.K_elements, model.pieces, model.track_gravity_N, gap,
-                            active=base.active, wall=model.wall)
+                            active=base.active, wall=model.wall, lowrank=lowrank)
     du = settled.u - base.u
     m = model.meshes
     x = m.rail.x_m

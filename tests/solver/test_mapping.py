@@ -303,3 +303,83 @@ def test_a_tied_fill_follows_a_settled_abutment_without_a_step():
 def test_profile_with_the_abutment_reproduces_its_pier_settlement(model, abutment):
     r = solve_mapping(model, SettlementSpec(kind="profile", piers_mm=[0, 0, 0, 0, 0, 10]))
     assert np.allclose(r.rail_m, abutment.rail_m, rtol=0, atol=1e-10)
+
+
+def _both_paths(model, settlement):
+    """The settled contact state by one sparse LU per active set, and by the low-rank path."""
+    from solver.mapping import LowRankStatics
+
+    gap = settlement_gaps(model, settlement)
+    args = (model.K_elements, model.pieces, model.track_gravity_N)
+    base = solve_contact(*args, wall=model.wall)
+    direct = solve_contact(*args, gap, active=base.active, wall=model.wall)
+    lowrank = LowRankStatics(model.K_elements, model.pieces)
+    base_lr = solve_contact(*args, wall=model.wall, lowrank=lowrank)
+    fast = solve_contact(*args, gap, active=base_lr.active, wall=model.wall, lowrank=lowrank)
+    return base, direct, base_lr, fast, lowrank
+
+
+@pytest.mark.parametrize("interface", ["friction", "tied", "free"])
+@pytest.mark.parametrize("settlement", [
+    SettlementSpec(kind="pier", pier=6, amplitude_mm=20.0),
+    SettlementSpec(kind="bending", amplitude_mm=60.0),
+    SettlementSpec(kind="pier", pier=3, amplitude_mm=5.0)], ids=["pier6", "bending", "pier3"])
+def test_low_rank_statics_give_the_refactorising_path_s_state(interface, settlement):
+    """One factor and a Woodbury correction per active set: the same iterations, the same
+    final contact state (separated pieces, open and sliding wall nodes) and displacements
+    to 1e-9 of their peak as one sparse LU per active set."""
+    model = build_line_model(LineSpec(abutment_interface=interface), SolverSpec())
+    base, direct, base_lr, fast, lowrank = _both_paths(model, settlement)
+    assert fast.iterations == direct.iterations and base_lr.iterations == base.iterations
+    np.testing.assert_array_equal(fast.active, direct.active)
+    if model.wall is not None:
+        np.testing.assert_array_equal(fast.slipping, direct.slipping)
+    du, du_lr = direct.u - base.u, fast.u - base_lr.u
+    assert np.abs(du_lr - du).max() <= 1e-9 * np.abs(du).max()
+    assert fast.residual <= 1e-10
+    assert lowrank.columns_solved > 0  # the low-rank path did the work
+    assert (~direct.active).sum() > 0  # some pieces separated: a real change of state
+
+
+def test_low_rank_statics_carry_the_sliding_wall_s_unsymmetric_term():
+    """The friction wall's sliding ties add a term g_t g_nᵀ that is not symmetric: the
+    low-rank solve of such a state equals a direct sparse solve of its own matrix."""
+    import scipy.sparse as sp
+
+    from solver.mapping import LowRankStatics, _WallLaw
+
+    model = build_line_model(LineSpec(abutment_interface="friction"), SolverSpec())
+    p = model.pieces
+    law = _WallLaw(model.wall, p)
+    law.slip[law.has_t] = 1  # every tie sliding down, one open node, one layer piece off
+    law.open[0] = True
+    state = np.ones(p.n, dtype=bool)
+    law.apply(state)
+    state[np.flatnonzero(p.compression_only)[100]] = False
+    ka = p.k_N_m * state
+    dK, dF = law.terms()
+    K = model.K_elements + p.G.T @ sp.diags_array(ka) @ p.G + dK
+    assert abs(K - K.T).max() > 0  # not symmetric
+    F = model.track_gravity_N + dF
+    solve = LowRankStatics(model.K_elements, p).solver(ka, law.sliding())
+    u = solve(F)
+    exact = spla.spsolve(sp.csc_array(K), F)
+    assert np.abs(u - exact).max() <= 1e-8 * np.abs(exact).max()
+
+
+def test_an_active_set_far_from_the_reference_is_factorised_on_its_own(monkeypatch, model):
+    """Beyond LOWRANK_MAX changed pieces the set gets its own factor: the same answer."""
+    import solver.mapping as mapping
+
+    settlement = SettlementSpec(kind="bending", amplitude_mm=60.0)
+    base, direct, *_ = _both_paths(model, settlement)
+    monkeypatch.setattr(mapping, "LOWRANK_MAX", 3)
+    own = []
+    factor_any = mapping._factor_any
+    monkeypatch.setattr(mapping, "_factor_any", lambda K, sym: own.append(1) or factor_any(K, sym))
+    _, _, base_lr, fast, _ = _both_paths(model, settlement)
+    direct_calls = fast.iterations + base_lr.iterations  # _both_paths' direct solves
+    assert len(own) > direct_calls  # the far sets of the low-rank solves were factorised
+    np.testing.assert_array_equal(fast.active, direct.active)
+    assert np.abs((fast.u - base_lr.u) - (direct.u - base.u)).max() <= 1e-9 * np.abs(
+        direct.u - base.u).max()
