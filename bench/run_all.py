@@ -4,8 +4,10 @@ Usage: ``python bench/run_all.py --quick`` (about 10 minutes on the shared 2-cor
 ``python bench/run_all.py`` (longer runs, more steps). Everything is measured side by side in
 one invocation so ratios are comparable; the machine is shared, so absolute times are noisy.
 
-Sections: the factor candidates on the default, a refined and a long model's K_eff, and the
-time per step against DOFs under soil refinement and line length (bench/bench_factors.py);
+Sections: the factor candidates on the default, a refined and a long model's K_eff; the
+mapping's active sets by one factor and a low-rank correction against one LU each
+(bench/bench_mapping.py); the time per step against DOFs under soil refinement and line
+length (bench/bench_factors.py);
 batched vs one-at-a-time stepping for 1, 2, 4, 8, 16 runs; DOF*steps/s of the default
 coupled run and its per-step time over one bare solve pair, with the compiled and the numpy
 engine of the integrator; threshold
@@ -40,6 +42,7 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 from bench_dynamics import per_call_s  # noqa: E402
 from bench_factors import factor_lines, factor_table, scaling, scaling_lines  # noqa: E402
+from bench_mapping import mapping_lines, mapping_paths  # noqa: E402
 
 from solver import kernels  # noqa: E402
 from solver.batch import plan_groups, simulate_batch  # noqa: E402
@@ -368,6 +371,8 @@ def write(res: dict, args) -> str:
              f"- machine: {_machine()}", "",
              "## The factor of K_eff on three model sizes (bench/bench_factors.py)", "",
              *factor_lines(res["factors"]),
+             "## The mapping's active sets (bench/bench_mapping.py)", "",
+             *mapping_lines(res["mapping"]),
              "## Time per step against model size (bench/bench_factors.py)", "",
              *scaling_lines(res["step_scaling"]),
              f"## Batched vs one at a time ({res['batch_steps']} steps, same factor)", "",
@@ -525,6 +530,8 @@ def main() -> None:
     res = {"batch_steps": setup.geometry.n_steps}
     res["factors"] = factor_table(5 if quick else 8)
     print("factor candidates done", flush=True)
+    res["mapping"] = mapping_paths(3)
+    print("mapping done", flush=True)
     res["step_scaling"] = scaling(8.0 if quick else 20.0)
     print("step scaling done", flush=True)
     res["batching"] = batching(setup, (1, 2, 4, 8, 16), 3)

@@ -554,13 +554,20 @@ def _slipping(solution: ContactSolution) -> NDArray[np.bool_]:
             else solution.slipping)
 
 
-def solve_mapping(model: LineModel, settlement: SettlementSpec) -> MappingResult:
-    """Rail, slab, base-plate and girder deformation and fastener forces due to a settlement."""
+def solve_mapping(model: LineModel, settlement: SettlementSpec, *,
+                  low_rank: bool = True) -> MappingResult:
+    """Rail, slab, base-plate and girder deformation and fastener forces due to a settlement.
+
+    low_rank : solve the active sets with :class:`LowRankStatics` (False: one sparse LU per
+    active set, the reference path).
+    """
     gap = settlement_gaps(model, settlement)
-    try:  # one factor for every active set of both solves (the direct path if it fails)
-        lowrank: LowRankStatics | None = LowRankStatics(model.K_elements, model.pieces)
-    except SingularSystemError:
-        lowrank = None
+    lowrank: LowRankStatics | None = None
+    if low_rank:
+        try:  # one factor for every active set of both solves (the direct path if it fails)
+            lowrank = LowRankStatics(model.K_elements, model.pieces)
+        except SingularSystemError:
+            lowrank = None
     base = solve_contact(model.K_elements, model.pieces, model.track_gravity_N, wall=model.wall,
                          lowrank=lowrank)
     settled = solve_contact(model.K_elements, model.pieces, model.track_gravity_N, gap,
