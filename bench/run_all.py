@@ -414,11 +414,12 @@ def write(res: dict, args) -> str:
     m = res.get("map")
     if m:
         when = f" on {m['date']} (`--map`)" if "date" in m else ""
+        when += f", solver of {m['solver']}" if "solver" in m else ""
         lines += [f"Measured whole{when}, full default passages (256 m, dt 1e-4 s; a unit's "
                   "unsettled beginning run once and shared by its runs, see below), "
                   f"{m['processes']} worker processes, strategy `{m.get('strategy', 'scan')}`: "
                   f"**{m['wall_s'] / 60:.1f} min** "
-                  f"(target <= 10) for {m['searches']} searches in {m['units']} units of "
+                  f"(target <= 2, issue 19) for {m['searches']} searches in {m['units']} units of "
                   "searches sharing a model, "
                   f"{m['runs']} runs in all ({m['runs'] / m['searches']:.1f} per search; the "
                   "runs column counts each search's own points, a unit's 0 mm run among them).",
@@ -549,7 +550,10 @@ def main() -> None:
     res["prefix"] = shared_prefix()
     print("shared prefix done", flush=True)
     if args.map:
-        res["map"] = {**threshold_map(2), "date": f"{datetime.now(UTC):%Y-%m-%d %H:%M UTC}"}
+        import validation_report as report
+
+        res["map"] = {**threshold_map(2), "date": f"{datetime.now(UTC):%Y-%m-%d %H:%M UTC}",
+                      "solver": report.source_revision()}
         MAP_RESULT.write_text(json.dumps(res["map"], indent=1) + "\n")
         print("threshold map done", flush=True)
     elif MAP_RESULT.exists():  # not measured this time: the last measurement, with its date

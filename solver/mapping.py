@@ -178,6 +178,10 @@ def _factor_any(K: sp.sparray, symmetric: bool) -> spla.SuperLU:
 # solved by its own factor. The low-rank solve then holds an (n_dof, r) block, 42 MB at the
 # default model's 8 750 DOFs; the settled states of the seed's cases differ by a few tens.
 LOWRANK_MAX = 600
+# Assumption: the kept columns K_ref⁻¹ g_j may take this much memory (every piece met over
+# both solves); past it an active set is factorised on its own. 128 MiB holds 1 900 columns
+# of the default model, 80 of the largest model a request may ask for (200 000 DOFs).
+LOWRANK_MEMORY_BYTES = 128 * 2**20
 REFINE_MAX = 4  # refinement steps of a low-rank solve (each one solve with the reference)
 # A low-rank solve is kept when its residual is this far inside RESIDUAL_TOL, else the active
 # set is solved by its own factor (the direct path), so the iteration sees the same answer.
@@ -222,7 +226,8 @@ class LowRankStatics:
             used, k = self._used, new.size
             block = self.factor.solve(self.G[new].T.toarray())  # (n, k)
             if used + k > self._Zt.shape[0]:
-                cap = max(2 * self._Zt.shape[0], used + k, 32)
+                most = max(LOWRANK_MEMORY_BYTES // (8 * self.n), used + k)
+                cap = min(max(2 * self._Zt.shape[0], used + k, 32), most)
                 Zt, H = np.empty((cap, self.n)), np.empty((cap, cap))
                 Zt[:used], H[:used, :used] = self._Zt[:used], self._H[:used, :used]
                 self._Zt, self._H = Zt, H
@@ -246,7 +251,11 @@ class LowRankStatics:
             return None
         if changed.size == 0 and t.size == 0:
             return self.factor.solve
-        self._columns(np.concatenate([changed, t, nrm]))
+        needed = np.concatenate([changed, t, nrm])
+        fresh = np.unique(needed[self._col[needed] < 0]).size
+        if 8 * self.n * (self._used + fresh) > LOWRANK_MEMORY_BYTES:
+            return None
+        self._columns(needed)
         used = self._used
         # U's columns: the changed pieces, then the sliding ties; Vᵀ's rows in column space
         ucols = self._col[np.concatenate([changed, t])]

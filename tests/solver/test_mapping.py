@@ -383,3 +383,19 @@ def test_an_active_set_far_from_the_reference_is_factorised_on_its_own(monkeypat
     np.testing.assert_array_equal(fast.active, direct.active)
     assert np.abs((fast.u - base_lr.u) - (direct.u - base.u)).max() <= 1e-9 * np.abs(
         direct.u - base.u).max()
+
+
+def test_the_low_rank_columns_stay_within_their_memory(monkeypatch, model):
+    """Past LOWRANK_MEMORY_BYTES of kept columns the sets are factorised on their own:
+    the columns never exceed it, and the answer is the reference path's."""
+    import solver.mapping as mapping
+
+    settlement = SettlementSpec(kind="pier", pier=6, amplitude_mm=20.0)
+    base, direct, *_ = _both_paths(model, settlement)
+    budget = 50 * 8 * model.n_dof  # 50 columns
+    monkeypatch.setattr(mapping, "LOWRANK_MEMORY_BYTES", budget)
+    _, _, base_lr, fast, lowrank = _both_paths(model, settlement)
+    assert 0 < lowrank.columns_solved <= 50 and lowrank._Zt.nbytes <= budget
+    np.testing.assert_array_equal(fast.active, direct.active)
+    assert np.abs((fast.u - base_lr.u) - (direct.u - base.u)).max() <= 1e-9 * np.abs(
+        direct.u - base.u).max()
