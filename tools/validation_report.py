@@ -1358,7 +1358,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="only print section 3b's band-energy tables (docs/ left alone)")
     ap.add_argument("--sections", nargs="+", metavar="N",
                     help="regenerate only these sections (e.g. 6c 7) and the summary's rows "
-                         "they can fill, in place in the existing report")
+                         "their cached cases can fill, in place in the existing report")
     args = ap.parse_args(argv)
     cache = args.cache / ("coarse" if args.coarse else "default")
     run = Runner(cache, args.fresh, COARSE if args.coarse else None, args.cached_only,
@@ -1392,6 +1392,9 @@ def main(argv: list[str] | None = None) -> int:
                 f"tools/validation_report.py{' --full' if args.full else ''} --sections "
                 f"{' '.join(args.sections)}` on {when} from the solver of "
                 f"{source_revision()} (source fingerprint `{solver_fingerprint()}`).")
+        # The summary's rows from what is cached now: a row that needs a case these
+        # sections did not run (e.g. the whole grid of section 6) keeps its earlier value.
+        run.cached_only = True
         args.out.write_text(splice_sections(args.out.read_text(), new, _or_missing(*summary),
                                             note))
         print(args.out)
