@@ -763,8 +763,10 @@ def section_attribution(run: Runner, full: bool) -> list[str]:
         thr = _or_none(lambda i=item, o=override: attribution_threshold(run, i, o, full)) \
             or missing
         rows.append(row(f"{item}: {what}", und, p, thr))
-        failures += [f"- {item}: {x['error']}" for x in (und, p, thr)
-                     if "error" in x and x["error"] != "not run yet"]
+        for x in (und, p, thr):  # each message once: runs of one item often fail alike
+            line = f"- {item}: {x.get('error')}"
+            if "error" in x and x["error"] != "not run yet" and line not in failures:
+                failures.append(line)
         for key, (x, x0, unit) in {
                 "undisturbed rail peak": (und, und0, "mm"),
                 "pier-6 20 mm rail peak": (p, p20, "mm"),
@@ -1296,7 +1298,7 @@ def splice_sections(existing: str, new: dict[str, list[str]], summary: list[str]
                     note: str) -> str:
     """The report ``existing`` with the sections ``new`` (by number, "6c.": their lines) put
     in place of the blocks of the same number, the summary's rows that ``summary`` fills
-    (not "not run yet") put in place of the rows of the same statement, and ``note`` (which
+    (not "not run yet ...") put in place of the rows of the same statement, and ``note`` (which
     sections came from which solver) after the header's paragraph, replacing an earlier one.
     """
     blocks = _blocks(existing)
@@ -1309,7 +1311,7 @@ def splice_sections(existing: str, new: dict[str, list[str]], summary: list[str]
         elif block[0] == "## Summary against the seed":
             fresh = {line.split("|")[1].strip(): line for line in summary
                      if line.startswith("| ") and line.count("|") >= 4
-                     and line.split("|")[-2].strip() != "not run yet"}
+                     and not line.split("|")[-2].strip().startswith("not run yet")}
             blocks[i] = [fresh.get(line.split("|")[1].strip(), line)
                          if line.startswith("| ") and line.count("|") >= 4 else line
                          for line in block]
