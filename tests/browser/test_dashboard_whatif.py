@@ -83,6 +83,10 @@ def test_sliders_drive_preview_verdicts_and_a_full_run(dashboard):
     _slide(page, "speed_kmh", 300)
     page.wait_for_timeout(600)  # past the debounce: the 300 km/h preview is submitted
     _slide(page, "speed_kmh", 250)
+    # at once, whether the 300 km/h preview still runs or has just finished: its verdict is
+    # not the sliders' any more (shown as computing until the 250 km/h one answers)
+    assert page.get_attribute("#whatif-verdict", "data-state") == "running"
+    assert page.get_attribute("#whatif-verdict", "data-job") == ""
     page.wait_for_function(
         "job => { const b = document.querySelector('#whatif-verdict');"
         " return b.dataset.job && b.dataset.job !== job && b.dataset.state !== 'running'; }",

@@ -126,8 +126,13 @@ export class WhatIf {
     }
   }
 
+  /** A slider moved: the verdict shown, and any preview still computing, are of the values
+   * before the move; their answers are dropped at once (the computing one is cancelled when
+   * the new one is submitted), so the page never shows them as the sliders' verdict. */
   schedule() {
     clearTimeout(this.timer);
+    this.seq += 1;
+    this.show({ running: true });
     this.timer = setTimeout(() => this.run(), DEBOUNCE_MS);
   }
 
