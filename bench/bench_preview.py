@@ -29,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_sensitivity import put_block  # noqa: E402
 
+from solver.fidelity import PREVIEW  # noqa: E402
 from solver.scenario import scenario_from_dict  # noqa: E402
 from solver.simulate import simulate  # noqa: E402
 
@@ -41,6 +42,7 @@ SPEEDUP_TARGET = 8.0
 REL_TARGET = 0.02
 RATE_ABS_TARGET = 0.01
 RATE = "wheel_load_reduction_rate_max"
+QUIET_LOAD = 1.5  # one bench process and some slack
 WARMUP = {"line": {"bridge": {"spans": 1}, "subgrade_length_m": 30.0},
           "run": {"start_m": 10.0, "distance_m": 10.0},
           "solver": {"soil_element_size_m": 2.0, "girder_element_length_m": 4.0},
@@ -117,7 +119,20 @@ def run_cases(names: list[str]) -> dict[str, Any]:
             "load_average": os.getloadavg(), "cases": cases}
 
 
+def machine(runs: list[dict[str, Any]]) -> str:
+    """Whether the runs had the machine to themselves: the 5-minute load average at each
+    run's end at most this bench's own process and a half (QUIET_LOAD)."""
+    loads = [r["load_average"][1] for r in runs]
+    if max(loads) <= QUIET_LOAD:
+        return (f"The machine was otherwise idle (5-minute load average at the end "
+                f"{max(loads):.1f}: this bench's own process).")
+    return (f"The machine was shared (5-minute load average at the end up to {max(loads):.1f} "
+            f"on {os.cpu_count()} cores), so each pair ran under the same contention but the "
+            "walls vary from pair to pair.")
+
+
 def block(study: dict[str, Any]) -> str:
+    c = PREVIEW
     cases = {name: {**c, **judged(c)} for name, c in study["cases"].items()}
     speed = [c["speedup"] for c in cases.values()]
     worst = max(cases.values(), key=lambda c: abs(c["worst_relative"]))
@@ -130,10 +145,9 @@ def block(study: dict[str, Any]) -> str:
                      f"{r['load_average'][0]:.1f})" for r in runs)
     lines = [
         f"Measured by `python bench/bench_preview.py` (one process, full then preview for each "
-        f"case after a warm-up of both): {when}. Preview: the time step x6, the soil elements' "
-        "height x2 and the girder elements x2 of the request's (solver/fidelity.py). The "
-        "machine was shared with a threshold study on both cores, so each pair ran under the "
-        "same contention but the walls vary from pair to pair.",
+        f"case after a warm-up of both): {when}. Preview: the time step x{c.dt_factor:g}, the "
+        f"soil elements' height x{c.soil_height_factor:g} and the girder elements "
+        f"x{c.girder_factor:g} of the request's (solver/fidelity.py). " + machine(runs),
         "",
         f"- Wall ratio full / preview: {min(speed):.1f}x to {max(speed):.1f}x "
         f"(target >= {SPEEDUP_TARGET:g}x: {'met' if met_speed else 'not met'}).",
