@@ -19,6 +19,7 @@ way, and every output is the change from it (downward and compression positive).
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -178,10 +179,21 @@ def _factor_any(K: sp.sparray, symmetric: bool) -> spla.SuperLU:
 # solved by its own factor. The low-rank solve then holds an (n_dof, r) block, 42 MB at the
 # default model's 8 750 DOFs; the settled states of the seed's cases differ by a few tens.
 LOWRANK_MAX = 600
-# Assumption: the kept columns K_ref⁻¹ g_j may take this much memory (every piece met over
-# both solves); past it an active set is factorised on its own. 128 MiB holds 1 900 columns
-# of the default model, 80 of the largest model a request may ask for (200 000 DOFs).
-LOWRANK_MEMORY_BYTES = 128 * 2**20
+# Assumption: the kept columns K_ref⁻¹ g_j and their Gram matrix may take this much memory
+# (every piece met over both solves); past it an active set is factorised on its own.
+# 128 MiB holds 1 618 columns of the default model, 83 of the largest model a request may
+# ask for (200 000 DOFs).
+LOWRANK_MEMORY_BYTES = 128 * 2**20  # the columns and their Gram matrix H, both counted
+# The right-hand sides and answers of new columns are solved in chunks of at most this much
+# (each chunk's dense right-hand sides, the factor's answer and its copy: 3 n-vectors a column)
+LOWRANK_CHUNK_BYTES = 8 * 2**20
+# Beyond both, a set's capacitance matrix S = I + Vᵀ Z takes H's columns of its changed
+# pieces, S and its LU: at most 8 (capacity LOWRANK_MAX + 3 LOWRANK_MAX²) bytes, 16 MiB on
+# the default model, 9 MiB on the largest.
+# After this many low-rank solves in a row rejected by their residual (a stiffness contrast
+# the correction cannot carry), the rest of the mapping goes straight to the direct path:
+# each rejected set paid for its new columns, up to REFINE_MAX + 1 solves and then its LU.
+LOWRANK_REJECTIONS_MAX = 2
 REFINE_MAX = 4  # refinement steps of a low-rank solve (each one solve with the reference)
 # A low-rank solve is kept when its residual is this far inside RESIDUAL_TOL, else the active
 # set is solved by its own factor (the direct path), so the iteration sees the same answer.
@@ -210,31 +222,40 @@ class LowRankStatics:
         self.factor = Factor(K0 + self.G.T @ sp.diags_array(self.k_ref) @ self.G)
         self.n = int(self.G.shape[1])
         # per piece met so far (its column c): Zt[c] = K_ref⁻¹ g_j, H[c, c'] = g_j·K_ref⁻¹ g_j'
+        # the most columns whose Zt (c x n) and H (c x c) fit LOWRANK_MEMORY_BYTES together;
+        # both are allocated at that size on first use (never copied to grow; the pages
+        # are mapped as they are written)
+        budget = LOWRANK_MEMORY_BYTES / 8.0
+        self.capacity = int((-self.n + np.sqrt(float(self.n) ** 2 + 4.0 * budget)) / 2.0)
         self._Zt = np.empty((0, self.n))
         self._H = np.empty((0, 0))
         self._piece = np.empty(0, dtype=np.int64)  # column -> piece
         self._col = np.full(pieces.n, -1, dtype=np.int64)  # piece -> its column (-1: none)
         self._used = 0
+        self._rejected = 0  # low-rank solves in a row rejected by their residual
 
     @property
     def columns_solved(self) -> int:
         return self._used
 
+    def rejected(self, was: bool) -> None:
+        """Whether the last set's low-rank solve was rejected by its residual."""
+        self._rejected = self._rejected + 1 if was else 0
+
     def _columns(self, pieces: NDArray[np.int64]) -> NDArray[np.int64]:
         new = np.unique(pieces[self._col[pieces] < 0])
-        if new.size:
-            used, k = self._used, new.size
-            block = self.factor.solve(self.G[new].T.toarray())  # (n, k)
-            if used + k > self._Zt.shape[0]:
-                most = max(LOWRANK_MEMORY_BYTES // (8 * self.n), used + k)
-                cap = min(max(2 * self._Zt.shape[0], used + k, 32), most)
-                Zt, H = np.empty((cap, self.n)), np.empty((cap, cap))
-                Zt[:used], H[:used, :used] = self._Zt[:used], self._H[:used, :used]
-                self._Zt, self._H = Zt, H
-                self._piece = np.concatenate([self._piece[:used], np.zeros(cap - used, np.int64)])
+        if new.size and not self._Zt.shape[0]:
+            self._Zt, self._H = np.empty((self.capacity, self.n)), np.empty(
+                (self.capacity, self.capacity))
+            self._piece = np.zeros(self.capacity, dtype=np.int64)
+        chunk = max(1, LOWRANK_CHUNK_BYTES // (24 * self.n))
+        for c0 in range(0, new.size, chunk):
+            part = new[c0:c0 + chunk]
+            used, k = self._used, part.size
+            block = self.factor.solve(self.G[part].T.toarray())  # (n, k)
             self._Zt[used:used + k] = block.T
-            self._piece[used:used + k] = new
-            self._col[new] = np.arange(used, used + k)
+            self._piece[used:used + k] = part
+            self._col[part] = np.arange(used, used + k)
             self._used = used + k
             cross = self.G[self._piece[:used + k]] @ block  # (used + k, k); H is symmetric
             self._H[:used + k, used:used + k] = cross
@@ -247,13 +268,14 @@ class LowRankStatics:
         """``b -> K⁻¹ b`` for the active set with piece stiffnesses ``ka`` (None: too far)."""
         changed = np.flatnonzero(ka != self.k_ref)
         t, nrm, a = sliding if sliding is not None else (changed[:0], changed[:0], np.zeros(0))
-        if np.unique(np.concatenate([changed, t])).size > LOWRANK_MAX:
+        if np.unique(np.concatenate([changed, t])).size > LOWRANK_MAX \
+                or self._rejected >= LOWRANK_REJECTIONS_MAX:
             return None
         if changed.size == 0 and t.size == 0:
             return self.factor.solve
         needed = np.concatenate([changed, t, nrm])
         fresh = np.unique(needed[self._col[needed] < 0]).size
-        if 8 * self.n * (self._used + fresh) > LOWRANK_MEMORY_BYTES:
+        if self._used + fresh > self.capacity:
             return None
         self._columns(needed)
         used = self._used
@@ -265,7 +287,9 @@ class LowRankStatics:
                           shape=(r, used))
         S = np.eye(r) + Vt @ self._H[:used][:, ucols]
         try:
-            lu = la.lu_factor(S, check_finite=True)
+            with warnings.catch_warnings():  # an exactly singular S: the zero pivot below
+                warnings.simplefilter("ignore", la.LinAlgWarning)
+                lu = la.lu_factor(S, check_finite=True)
         except (ValueError, la.LinAlgError):
             return None
         if np.min(np.abs(np.diag(lu[0]))) == 0.0:
@@ -338,7 +362,9 @@ def solve_contact(K0: sp.sparray, pieces: Pieces, load_N: NDArray[np.float64],
         u = None
         if fast is not None:
             u, res = _refined(fast, K, F)
-            if not res <= LOWRANK_MARGIN * RESIDUAL_TOL:
+            rejected = not res <= LOWRANK_MARGIN * RESIDUAL_TOL
+            lowrank.rejected(rejected)
+            if rejected:
                 u = None  # not accurate enough: this active set's own factor
         if u is None:
             lu = _factor_any(K, law is None or not law.slip.any())

@@ -392,10 +392,79 @@ def test_the_low_rank_columns_stay_within_their_memory(monkeypatch, model):
 
     settlement = SettlementSpec(kind="pier", pier=6, amplitude_mm=20.0)
     base, direct, *_ = _both_paths(model, settlement)
-    budget = 50 * 8 * model.n_dof  # 50 columns
+    budget = 8 * (50 * model.n_dof + 50**2)  # 50 columns and their Gram matrix
     monkeypatch.setattr(mapping, "LOWRANK_MEMORY_BYTES", budget)
     _, _, base_lr, fast, lowrank = _both_paths(model, settlement)
-    assert 0 < lowrank.columns_solved <= 50 and lowrank._Zt.nbytes <= budget
+    assert lowrank.capacity == 50
+    assert 0 < lowrank.columns_solved <= 50
+    assert lowrank._Zt.nbytes + lowrank._H.nbytes <= budget
     np.testing.assert_array_equal(fast.active, direct.active)
     assert np.abs((fast.u - base_lr.u) - (direct.u - base.u)).max() <= 1e-9 * np.abs(
         direct.u - base.u).max()
+
+
+def test_what_the_low_rank_path_holds_and_allocates_stays_within_its_memory(model):
+    """Sets of LOWRANK_MAX changed pieces until the memory refuses one: the columns and
+    their Gram matrix held never exceed LOWRANK_MEMORY_BYTES (no copies to grow them), and
+    the peak on the way exceeds it only by one chunk of new columns and the capacitance
+    matrix's work (before, the Gram matrix and whole blocks of new columns went uncounted:
+    159 MiB held, 328 MiB at the peak on this model)."""
+    import tracemalloc
+
+    from solver.mapping import (
+        LOWRANK_CHUNK_BYTES,
+        LOWRANK_MAX,
+        LOWRANK_MEMORY_BYTES,
+        LowRankStatics,
+    )
+
+    p = model.pieces
+    lowrank = LowRankStatics(model.K_elements, p)
+    order = np.random.default_rng(0).permutation(np.flatnonzero(p.compression_only))
+    tracemalloc.start()
+    try:
+        start = tracemalloc.get_traced_memory()[0]
+        refused = False
+        for i in range(0, order.size, LOWRANK_MAX):
+            state = np.ones(p.n, dtype=bool)
+            state[order[i:i + LOWRANK_MAX]] = False
+            if lowrank.solver(p.k_N_m * state, None) is None:
+                refused = True
+                break
+        peak = tracemalloc.get_traced_memory()[1] - start
+    finally:
+        tracemalloc.stop()
+    assert refused and lowrank.columns_solved > LOWRANK_MAX  # the cap was reached
+    assert lowrank._Zt.nbytes + lowrank._H.nbytes <= LOWRANK_MEMORY_BYTES
+    # beyond what is held: one chunk of new columns and the capacitance matrix's work
+    # (H's columns of the changed pieces, S and its LU)
+    work = 8 * (lowrank.capacity * LOWRANK_MAX + 3 * LOWRANK_MAX**2)
+    assert peak <= LOWRANK_MEMORY_BYTES + LOWRANK_CHUNK_BYTES + work, peak / 2**20
+
+
+def test_low_rank_solves_rejected_in_a_row_leave_the_rest_to_the_direct_path(monkeypatch):
+    """An interlayer 1e13 N/m² against the slab: the correction's residual is rejected; after
+    LOWRANK_REJECTIONS_MAX in a row no further set tries it, and the answer is the
+    reference path's."""
+    import solver.mapping as mapping
+
+    model = build_line_model(LineSpec(track={"interlayer_stiffness_N_m2": 1e13}), SolverSpec())
+    settlement = SettlementSpec(kind="pier", pier=6, amplitude_mm=20.0)
+    calls = []
+    real = mapping._refined
+
+    def counted(solve, K, F):
+        u, res = real(solve, K, F)
+        calls.append(not res <= mapping.LOWRANK_MARGIN * mapping.RESIDUAL_TOL)
+        return u, res
+
+    monkeypatch.setattr(mapping, "_refined", counted)
+    fast = solve_mapping(model, settlement)
+    monkeypatch.undo()
+    reference = solve_mapping(model, settlement, low_rank=False)
+    assert sum(calls) >= 1  # the case does reject
+    run = 0
+    for was in calls:  # never more than the allowed rejections in a row
+        run = run + 1 if was else 0
+        assert run <= mapping.LOWRANK_REJECTIONS_MAX
+    np.testing.assert_array_equal(fast.active, reference.active)
