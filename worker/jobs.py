@@ -101,6 +101,11 @@ class JobStore(ABC):
         """Store ``value`` under ``name`` unless one is there (None: only read); return the
         stored value."""
 
+    def release_orphan_slots(self) -> int:
+        """Free the active slots of submissions that died after taking their slot and before
+        writing their record; how many. Nothing to do where the two are written at once."""
+        return 0
+
     @abstractmethod
     def last_beat(self, worker: str) -> float | None:
         """When ``worker`` last beat (epoch seconds), None if never or long ago."""
@@ -544,14 +549,23 @@ class FileJobStore(JobStore):
                     path.rmdir() if path.is_dir() else path.unlink()
                 folder.rmdir()
                 (self.root / "active" / folder.name).unlink(missing_ok=True)
-        for marker in (self.root / "active").iterdir():  # a slot taken by a process that died
-            try:                                          # before it wrote the record
+        self.release_orphan_slots()
+
+    def release_orphan_slots(self) -> int:
+        """The slot file is made before the record (so a full queue is never overrun): a
+        process killed between the two leaves a slot with no record, freed here once it is
+        ORPHAN_SLOT_S old (at every submission and every reaper pass)."""
+        now, freed = time.time(), 0
+        for marker in (self.root / "active").iterdir():
+            try:
                 orphan = not (self.root / "jobs" / marker.name / "record.json").exists() and \
                     now - marker.stat().st_mtime > ORPHAN_SLOT_S
             except FileNotFoundError:
                 continue
             if orphan and not marker.name.startswith("."):
                 marker.unlink(missing_ok=True)
+                freed += 1
+        return freed
 
 
 def store_from_settings(settings: Any, retry_s: float = 0.0) -> JobStore:

@@ -217,6 +217,8 @@ def reap(store: JobStore, alive_s: float, send: Callable[[str, list[Any]], Any],
     limit, which leaves its live worker serving on: it ends ``failed`` with
     ``time_limit``. Returns the ids sent again."""
     sent = []
+    if store.release_orphan_slots():
+        log.warning("freed the queue slots of submissions that died before their record")
     for job_id in store.active_ids():
         record = store.get(job_id)
         if record is None:

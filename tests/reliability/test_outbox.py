@@ -27,6 +27,7 @@ import pytest
 import redis
 
 from tests.reliability.conftest import TINY, job_store_of, kill_tree
+from worker.jobs import ORPHAN_SLOT_S
 from worker.schemas import ScenarioIn, scenario_payload
 
 pytestmark = pytest.mark.integration
@@ -124,7 +125,9 @@ def test_no_job_is_stranded_when_the_api_is_killed_mid_submission(make_processes
     for t in threads:
         t.join(30)
     store = job_store_of(procs)
-    time.sleep(RESEND_S + 4.0)  # the reaper's pass (every 3 s) after the resend delay
+    # the reaper's pass (every 3 s) after the resend delay and after a slot whose submission
+    # was killed before its record (the file store) has aged to an orphan
+    time.sleep(max(RESEND_S, ORPHAN_SLOT_S) + 4.0)
     records = all_records(procs, store)
     queued = [r for r in records if r["status"] == "queued"]
     stranded = [r["id"] for r in queued if not r.get("task_id")]

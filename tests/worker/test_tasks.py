@@ -482,3 +482,24 @@ def test_a_failed_stage_one_send_gives_the_claim_back_and_a_stale_claim_is_taken
     store.transition("job1", None, stage1_claimed_at=time.time() - STAGE1_CLAIM_S - 1)
     assert reap(store, 5, lambda *a: sent.append(a), me="w2") == ["job1/stage1"]
     assert len(sent) == 3 and store.get("job1")["stage1_sent"]
+
+
+def test_the_reaper_frees_the_slot_of_a_submission_killed_before_its_record(store):
+    """The file store takes a job's slot before it writes the record: a process killed in
+    between leaves a slot nobody would free (no more submissions: none purges). The reaper
+    frees it once it is ORPHAN_SLOT_S old; a young slot (a submission still writing) and a
+    slot with its record stay."""
+    import os
+    import time
+
+    from worker.jobs import ORPHAN_SLOT_S
+    from worker.tasks import reap
+
+    old = time.time() - ORPHAN_SLOT_S - 1
+    for name in ("dead", "young"):
+        (store.root / "active" / name).touch()
+    os.utime(store.root / "active" / "dead", (old, old))
+    os.utime(store.root / "active" / "job1", (old, old))  # the fixture's job: it has a record
+    assert sorted(store.active_ids()) == ["dead", "job1", "young"]
+    assert reap(store, 5, lambda *a: "task") == []
+    assert sorted(store.active_ids()) == ["job1", "young"]
