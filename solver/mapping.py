@@ -120,17 +120,21 @@ class _WallLaw:
         t = self.has_t
         state[self.wall.tangential[t]] = ~self.open[t] & (self.slip[t] == 0)
 
+    def _sliding(self) -> NDArray[np.bool_]:
+        """The wall nodes whose tie slides (closed, with a tangential tie, slipping)."""
+        return self.has_t & (self.slip != 0) & ~self.open
+
     def sliding(self) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
         """The sliding ties' coupling ``-Σ a g_t g_nᵀ``: (tangential pieces, normal pieces, a)."""
         w = self.wall
-        sliding = self.has_t & (self.slip != 0) & ~self.open
+        sliding = self._sliding()
         a = (self.slip[sliding] * w.friction * self.k_n[sliding]).astype(float)
         return w.tangential[sliding], w.normal[sliding], a
 
     def terms(self) -> tuple[sp.csr_array, NDArray[np.float64]]:
         """(dK, dF): the sliding ties' coupling to the normal rows and the given forces."""
         G, w = self.pieces.G, self.wall
-        sliding = self.has_t & (self.slip != 0) & ~self.open
+        sliding = self._sliding()
         t, n, a = self.sliding()
         dK = sp.csr_array(-(G[t].T @ sp.diags_array(a) @ G[n]))
         given = np.zeros(self.pieces.n)
@@ -176,8 +180,8 @@ def _factor_any(K: sp.sparray, symmetric: bool) -> spla.SuperLU:
 
 
 # Assumption: an active set more than this many pieces away from the reference state is
-# solved by its own factor. The low-rank solve then holds an (n_dof, r) block, 42 MB at the
-# default model's 8 750 DOFs; the settled states of the seed's cases differ by a few tens.
+# solved by its own factor (its capacitance matrix is r x r, and its r columns are kept);
+# the settled states of the seed's cases differ by a few tens.
 LOWRANK_MAX = 600
 # Assumption: the kept columns K_ref⁻¹ g_j and their Gram matrix may take this much memory
 # (every piece met over both solves); past it an active set is factorised on its own.
@@ -186,7 +190,7 @@ LOWRANK_MAX = 600
 LOWRANK_MEMORY_BYTES = 128 * 2**20  # the columns and their Gram matrix H, both counted
 # The right-hand sides and answers of new columns are solved in chunks of at most this much
 # (each chunk's dense right-hand sides, the factor's answer and its copy: 3 n-vectors a column)
-LOWRANK_CHUNK_BYTES = 8 * 2**20
+LOWRANK_CHUNK_BYTES = 8 * 2**20  # assumption: small beside the cap, blocks of ~40 columns here
 # Beyond both, a set's capacitance matrix S = I + Vᵀ Z takes H's columns of its changed
 # pieces, S and its LU: at most 8 (capacity LOWRANK_MAX + 3 LOWRANK_MAX²) bytes, 16 MiB on
 # the default model, 9 MiB on the largest.

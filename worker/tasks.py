@@ -215,7 +215,8 @@ def reap(store: JobStore, alive_s: float, send: Callable[[str, list[Any]], Any],
     the reaping worker, never reaps its own jobs (it is alive: it is reaping). A run
     started more than ``hard_limit_s`` (+ ``alive_s``) ago was killed by the hard time
     limit, which leaves its live worker serving on: it ends ``failed`` with
-    ``time_limit``. Returns the ids sent again."""
+    ``time_limit``. A queue slot whose submission died before its record is freed
+    (:meth:`JobStore.release_orphan_slots`). Returns the ids sent again."""
     sent = []
     if store.release_orphan_slots():
         log.warning("freed the queue slots of submissions that died before their record")
