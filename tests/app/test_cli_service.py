@@ -22,7 +22,9 @@ SMALL = {"speed_kmh": 300,
          "line": {"bridge": {"spans": 2}, "subgrade_length_m": 30},
          "settlement": {"kind": "pier", "pier": 3, "amplitude_mm": 5},
          "run": {"distance_m": 120},
-         "solver": {"dt_s": 5e-4, "soil_element_size_m": 2.0, "girder_element_length_m": 4.0},
+         # 1e-4 s: about 1.2 s of compute, so the CLI's 0.5 s polls see it running (at 5e-4 s
+         # it took 0.4 s and went from queued to succeeded between two polls)
+         "solver": {"dt_s": 1e-4, "soil_element_size_m": 2.0, "girder_element_length_m": 4.0},
          "outputs": {"decimate": 5}}
 CLI = [sys.executable, "-m", "app.cli"]
 
