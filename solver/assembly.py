@@ -258,14 +258,14 @@ def extension_bed(soil: SoilMesh, K_soil: sp.csr_array, band_m: float) -> tuple[
 
 
 def _pieces(geometry: LineGeometry, layout: TrackLayout, meshes: LineMeshes,
-            track: TrackParameters, beta_girder: float, K_soil: sp.csr_array,
+            track: TrackParameters, beta_girder: float, beta_soil: float, K_soil: sp.csr_array,
             wall_interface: str) -> Pieces:
     rail, slab, plate, girder, soil = (meshes.rail, meshes.slab, meshes.base_plate, meshes.girder,
                                        meshes.soil)
     k_il, c_il = track.interlayer_stiffness_N_m2, track.interlayer_damping_Ns_m2
     n_dof = K_soil.shape[0]
     boundary = viscoelastic_boundary(soil, track, sides=("right", "bottom"))
-    boundary += abutment_wall(soil, track, wall_interface)
+    boundary += abutment_wall(soil, track, wall_interface, beta_soil)
     K_bounded = sp.csr_array(K_soil + assemble_pieces(boundary, n_dof).matrices()[0])
     k_bed, c_bed = extension_bed(soil, K_bounded, track.slab_length_m)
     groups: list[PieceRows] = [
@@ -368,7 +368,8 @@ def build_line_model(line: LineSpec, mesh: SolverSpec, *,
     damping = damping_bands(track, float(f_girder[0]))
     ray_g, ray_s = damping["girder"]["rayleigh"], damping["soil"]["rayleigh"]
     K_soil, M_soil = soil_matrices(soil, n_dof)
-    pieces = _pieces(geometry, layout, meshes, track, ray_g[1], K_soil, line.abutment_interface)
+    pieces = _pieces(geometry, layout, meshes, track, ray_g[1], ray_s[1], K_soil,
+                     line.abutment_interface)
     K_el, M, C_el = _element_matrices(meshes, (K_soil, M_soil), ray_g, ray_s, n_dof)
     gravity = sum(beam_gravity(b, n_dof) for b in (rail, slab, plate))
     info = {"dofs": n_dof, "rail_nodes": rail.x_m.size, "slabs": layout.slab_x_m.shape[0],

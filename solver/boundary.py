@@ -66,13 +66,34 @@ def _edge(soil: SoilMesh, rows: NDArray[np.int64], cols: NDArray[np.int64],
     ]
 
 
+def wall_penalty_stiffness(soil: SoilMesh, track: TrackParameters) -> NDArray[np.float64]:
+    """Penalty stiffness of each wall node's ties, (nz+1,) N/m.
+
+    The back wall is rigid (hard contact); its ties are a penalty for that constraint, so
+    their stiffness is a numerical choice, not a property of the interface: stiff enough
+    that the answer does not depend on it, soft enough that the time step resolves a node's
+    touch-down (:data:`solver.coupling.GAP_RESOLUTION_MAX`). Rule: per unit area of the face,
+    ``track.wall_penalty_factor`` (10, Abaqus/Standard's default linear penalty) times E / h
+    of the fill element against the wall (E its Young's modulus, h its length normal to the
+    wall; COMSOL's default contact penalty E_char / h_min, FEBio's automatic E A / V). A node
+    takes half of each adjacent element's E h_z / h_x, times the slice thickness.
+    """
+    E = np.array([soil.materials[m].E_Pa for m in soil.material[:, 0]])
+    h_x = float(soil.x_nodes_m[1] - soil.x_nodes_m[0])
+    per_element = E * np.diff(soil.z_nodes_m) / h_x  # N/m per m of slice, each element row
+    node = 0.5 * (np.concatenate([per_element, [0.0]]) + np.concatenate([[0.0], per_element]))
+    return track.wall_penalty_factor * node * soil.thickness_m
+
+
 def abutment_wall(soil: SoilMesh, track: TrackParameters,
-                  interface: str = "tied") -> list[PieceRows]:
+                  interface: str = "tied", beta_s: float = 0.0) -> list[PieceRows]:
     """Ties of the soil's near face to the abutment: horizontal and (unless the wall is
     ``"free"``) vertical groups.
 
-    Stiffness: the strong spring per unit area (seed App. III, 1e11, read per
-    m²) times the node's tributary area.
+    Stiffness: a penalty for the rigid wall (:func:`wall_penalty_stiffness`). It stands for
+    the compliance of the fill next to the wall, so it carries the fill's stiffness-
+    proportional damping: dashpots ``beta_s k`` (the soil's Rayleigh beta; an undamped
+    penalty would store up to a few per cent of a soil mode's strain energy without loss).
     """
     if interface not in WALL_INTERFACES:
         raise InvalidModelError(f"line.abutment_interface: one of {', '.join(WALL_INTERFACES)}",
@@ -80,11 +101,11 @@ def abutment_wall(soil: SoilMesh, track: TrackParameters,
     nz = soil.shape[0]
     rows = np.arange(nz + 1)
     dofs = soil.first_dof + 2 * soil.node_id(rows, np.zeros(nz + 1, dtype=np.int64))
-    k = track.interlayer_stiffness_N_m2 * tributary_lengths(soil.z_nodes_m) * soil.thickness_m
+    k = wall_penalty_stiffness(soil, track)
     x = np.full(nz + 1, soil.x_nodes_m[0])
-    groups = [nodal_springs(dofs, k, np.zeros_like(k), x, "abutment_wall")]
+    groups = [nodal_springs(dofs, k, beta_s * k, x, "abutment_wall")]
     if interface != "free":
-        groups.append(nodal_springs(dofs + 1, k, np.zeros_like(k), x, "abutment_wall"))
+        groups.append(nodal_springs(dofs + 1, k, beta_s * k, x, "abutment_wall"))
     return groups
 
 

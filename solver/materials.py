@@ -101,6 +101,15 @@ class TrackParameters:
     # normal stress on the wall: at rest, K0 = 1 - sin(phi') (Jaky 1944) with phi' = 40 deg for
     # compacted graded gravel (assumption; phi' 35-45 deg gives 0.29-0.43, compaction more)
     wall_earth_pressure_coefficient: float = 0.36
+    # penalty of the rigid wall's ties (every interface), per m2 of face, as a multiple of E/h
+    # of the fill element against it (solver.boundary.wall_penalty_stiffness): 10, the default
+    # linear penalty of Abaqus/Standard (Analysis User's Guide, "Contact constraint enforcement
+    # methods": 10 times a representative underlying element stiffness), E/h per unit area
+    # being that stiffness (COMSOL's default contact penalty E_char/h_min). The seed's strong
+    # spring (1e11 per m2) is factor 167 on the default mesh (E 3e8 Pa, h 0.5 m); there a
+    # touch-down of an open wall node is 1.34 times stiffer than the 1e-4 s step resolves
+    # (GAP_RESOLUTION_MAX 0.5), at 10 at most 0.11 (docs/model.md "The wall's penalty")
+    wall_penalty_factor: float = 10.0
     # --- subgrade slice, damping and boundary ---
     # slice thickness and the bottom springs' r: fitted to the 3D rail receptance (static to
     # 5 Hz within 1.5 %; tests/solver/test_receptance.py, docs/model.md "Soil slice")
@@ -138,7 +147,10 @@ class TrackParameters:
 
 # Upper bounds (assumption): a modulus factor of 100 makes the subgrade's 60-400 MPa layers
 # 6-40 GPa, concrete or rock; beyond it the layer is no soil (and 1e300 overflows to inf).
-TRACK_MAXIMA: dict[str, float] = {"subgrade_modulus_factor": 100.0, "fill_modulus_factor": 100.0}
+# A wall penalty factor of 1000 (6 times the seed's strong spring) is a wall 10^3 times stiffer
+# than the fill element against it; beyond it only the conditioning changes (assumption).
+TRACK_MAXIMA: dict[str, float] = {"subgrade_modulus_factor": 100.0, "fill_modulus_factor": 100.0,
+                                  "wall_penalty_factor": 1000.0}
 
 _MUST_BE_POSITIVE = (
     "rail_E_Pa", "rail_I_m4", "rail_mass_kg_m", "fastener_stiffness_N_m", "fastener_spacing_m",
@@ -146,7 +158,7 @@ _MUST_BE_POSITIVE = (
     "base_plate_I_m4", "slabs_per_base_plate_bridge", "slabs_per_base_plate_subgrade",
     "interlayer_stiffness_N_m2", "girder_E_Pa", "girder_I_m4", "girder_mass_kg_m",
     "bearing_stiffness_N_m", "soil_thickness_m", "soil_damping_f1_Hz", "soil_damping_f2_Hz",
-    "girder_damping_f2_Hz",
+    "girder_damping_f2_Hz", "wall_penalty_factor",
     "soil_bottom_boundary_r_m", "subgrade_modulus_factor", "fill_modulus_factor",
 )
 

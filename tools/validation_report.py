@@ -625,6 +625,8 @@ ATTRIBUTION: list[tuple[str, str, dict[str, Any]]] = [
      {"line": {"track": LOW_BAND_DAMPING}}),
     ("separated springs removed", "kept → removed (each a gap contact; a hanging track)",
      {"solver": {"separated_springs": "removed"}}),
+    ("wall penalty 167", "10 → 167 × E/h (the seed's strong spring, 1e11 per m², the default "
+     "before)", {"line": {"track": {"wall_penalty_factor": 1.0e11 * 0.5 / 3.0e8}}}),
 ]
 ATTRIBUTION_INDICES = ["rail_displacement_max_mm", "wheel_rail_force_max_kN",
                        "wheel_rail_force_min_kN", "wheel_load_reduction_rate_max",

@@ -603,11 +603,12 @@ def test_real_small_model_predict_agrees_with_the_scan_in_fewer_runs():
         s["search"]["strategy"] = "scan"
     scanned = run_unit(unit)
     # both past 40 mm: two chunks of 4 each. The bending's ΔP/P fails first at 50 mm; the
-    # margin's interpolation over [40, 50] falls 0.3 mm short (the margin curves), so its
-    # first pair is safe and a second closes it: 2 pairs. Pier 2's fails first at 70 mm and
-    # one pair closes it; one more pair for its car body, whose own limit falls in [70, 80]
-    # (about 76 mm; the bending's holds up to 80 mm, run in the scan)
-    assert scanned["runs"] == 2 * 8 + 2 * 2 + 2 + 2
+    # margin's interpolation over [40, 50] lands within the tolerance (45.2 mm; with the
+    # seed's strong spring as the wall's penalty it fell 0.3 mm short and took a second pair):
+    # 1 pair. Pier 2's fails first at 70 mm and one pair closes it; one more pair for its car
+    # body, whose own limit falls in [70, 80] (about 76.7 mm; the bending's holds up to 80 mm,
+    # run in the scan)
+    assert scanned["runs"] == 2 * 8 + 2 + 2 + 2
     assert predicted["runs"] <= 1 + 2 * (1 + 2 + 2) + 2  # 0 mm shared; the bound; pairs
     for p, q in zip(predicted["results"], scanned["results"], strict=True):
         (plo, phi), (qlo, qhi) = p["bracket_mm"], q["bracket_mm"]
