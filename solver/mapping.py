@@ -505,6 +505,9 @@ class MappingResult:
     residual: float
     iterations: int
     opening_m: NDArray[np.float64] | None = None
+    # the largest opening of an interlayer (layer) piece and where: the track hanging there
+    layer_opening_max_m: float = 0.0
+    layer_opening_x_m: float | None = None
 
     def rail_irregularity_m(self, x_m: ArrayLike) -> NDArray[np.float64]:
         """Rail deformation change at any x on the rail (Hermite), same shape as x, m."""
@@ -533,6 +536,8 @@ class MappingResult:
             "separated_springs": self.separated_springs,
             "separated_by_layer": dict(self.separated_by_kind),
             "separated_undisturbed": self.separated_undisturbed,
+            "layer_opening_max_mm": 1e3 * self.layer_opening_max_m,
+            "layer_opening_x_m": self.layer_opening_x_m,
             "residual_relative": self.residual,
             "iterations": self.iterations,
         }
@@ -623,6 +628,7 @@ def solve_mapping(model: LineModel, settlement: SettlementSpec, *,
     if model.wall is not None:
         unilateral[model.wall.normal] = True
         unilateral[model.wall.tangential[model.wall.tangential >= 0]] = True
+    opening = _openings(model, settled.u, gap, active)
     kinds = {name: int(np.sum(newly_off & p.of_kind(name))) for name in KIND_NAMES
              if np.any(unilateral & p.of_kind(name))}
     return MappingResult(
@@ -633,7 +639,16 @@ def solve_mapping(model: LineModel, settlement: SettlementSpec, *,
         separated_undisturbed=int(np.sum(unilateral & ~(base.active | _slipping(base)))),
         residual=max(base.residual, settled.residual),
         iterations=base.iterations + settled.iterations,
-        opening_m=_openings(model, settled.u, gap, active))
+        opening_m=opening, **_largest_layer_opening(p, opening))
+
+
+def _largest_layer_opening(p: Pieces, opening: NDArray[np.float64]) -> dict[str, float | None]:
+    """The largest opening of a layer piece (not a wall tie) and its position."""
+    layer = np.where(p.compression_only, opening, 0.0)
+    j = int(np.argmax(layer))
+    if layer[j] <= 0.0:
+        return {"layer_opening_max_m": 0.0, "layer_opening_x_m": None}
+    return {"layer_opening_max_m": float(layer[j]), "layer_opening_x_m": float(p.x_m[j])}
 
 
 def contact_rows(model: LineModel) -> tuple[sp.csr_array, NDArray[np.float64],

@@ -419,6 +419,28 @@ def field_every(scenario: Scenario) -> int:
     return max(1, out.decimate) if out.rail_space_time else 0
 
 
+# A layer opened by the settlement this wide or more is named in a kept run's warnings
+# (assumption: 1 % of the rail's 0.8 mm deflection under a wheel on the default line. Pier 6,
+# 350 km/h: at 1.4 mm its largest opening is 1 um and the hanging run's wheel-load reduction
+# rate is the kept one's, 0.128; at 2.0 mm 0.27 mm, and 0.316 hanging; docs/model.md)
+HANGING_WARN_M = 1e-5
+
+
+def hanging_track_warning(scenario: Scenario, mapping: MappingResult) -> dict[str, str] | None:
+    """``track_hangs`` when the settlement opens an interlayer gap the kept springs bridge."""
+    if (scenario.solver.separated_springs != "kept"
+            or mapping.layer_opening_max_m < HANGING_WARN_M):
+        return None
+    return {"code": "track_hangs",
+            "message": f"the settlement opens an interlayer gap of "
+                       f"{1e3 * mapping.layer_opening_max_m:.3g} mm (at x = "
+                       f"{mapping.layer_opening_x_m:.1f} m): the track hangs there, and this "
+                       "run keeps the separated springs as if they still touched "
+                       "(solver.separated_springs = 'kept'); as gap contacts ('removed') the "
+                       "wheel meets the hanging track, which can be far more severe "
+                       "(docs/model.md, Separated springs)"}
+
+
 def answer(scenario: Scenario, setup: RunSetup, result: DynamicResult, wall_s: float) -> dict:
     """SPEC section 3.2 result of one run: verdict, outputs asked for, meta."""
     model, geometry, mapping, structure = (setup.model, setup.geometry, setup.mapping,
@@ -434,6 +456,9 @@ def answer(scenario: Scenario, setup: RunSetup, result: DynamicResult, wall_s: f
     grid = discretisation(scenario.solver)
     if grid.fidelity == "preview":
         doc["warnings"].append(preview_warning(grid))
+    hanging = hanging_track_warning(scenario, mapping)
+    if hanging is not None:
+        doc["warnings"].append(hanging)
     if out.time_histories:
         doc["time_histories"] = time_histories(result, out.decimate)
     doc["settlement_profile"] = _settlement_profile(mapping)

@@ -108,7 +108,8 @@ class ResultWarning(Open):
     """Something the verdict does not cover (solver.coverage)."""
 
     code: str = Field(description="run_misses_settled_zone | run_misses_transition | "
-                      "preview_fidelity")
+                      "preview_fidelity | track_hangs (a kept run over a settlement that "
+                      "opens an interlayer gap)")
     message: str
 
 
