@@ -40,7 +40,8 @@ TRACK_PARAMS: tuple[str, ...] = (
     "interlayer_stiffness_N_m2", "interlayer_damping_Ns_m2", "girder_E_Pa", "girder_I_m4",
     "girder_mass_kg_m", "girder_damping_ratio", "girder_damping_f2_Hz", "girder_gap_m",
     "bearing_inset_m", "bearing_stiffness_N_m", "wall_friction_coefficient",
-    "wall_earth_pressure_coefficient", "soil_thickness_m", "soil_damping_ratio",
+    "wall_earth_pressure_coefficient", "wall_penalty_factor", "soil_thickness_m",
+    "soil_damping_ratio",
     "soil_damping_f1_Hz", "soil_damping_f2_Hz", "soil_bottom_boundary_r_m",
     "boundary_alpha_normal", "boundary_alpha_tangential", "wedge_slope_h_per_v",
     "subgrade_modulus_factor", "fill_modulus_factor",
@@ -52,11 +53,11 @@ TRACK_POSITIVE: tuple[str, ...] = (
     "base_plate_I_m4", "slabs_per_base_plate_bridge", "slabs_per_base_plate_subgrade",
     "interlayer_stiffness_N_m2", "girder_E_Pa", "girder_I_m4", "girder_mass_kg_m",
     "bearing_stiffness_N_m", "soil_thickness_m", "soil_damping_f1_Hz", "soil_damping_f2_Hz",
-    "girder_damping_f2_Hz", "soil_bottom_boundary_r_m", "subgrade_modulus_factor",
-    "fill_modulus_factor",
+    "girder_damping_f2_Hz", "wall_penalty_factor", "soil_bottom_boundary_r_m",
+    "subgrade_modulus_factor", "fill_modulus_factor",
 )
 TRACK_MAXIMA: dict[str, float] = {  # solver.materials.TRACK_MAXIMA
-    "subgrade_modulus_factor": 100.0, "fill_modulus_factor": 100.0}
+    "subgrade_modulus_factor": 100.0, "fill_modulus_factor": 100.0, "wall_penalty_factor": 1000.0}
 TRACK_MESH_DEFAULTS: dict[str, float] = {
     "fastener_spacing_m": 0.63, "slab_length_m": 6.45, "slab_joint_gap_m": 0.05,
     "girder_gap_m": 0.1, "bearing_inset_m": 0.55, "slabs_per_base_plate_bridge": 1.0,

@@ -134,7 +134,9 @@ def _positive_params() -> Any:
                 raise bad(name, "must be positive")
             top = mirror.TRACK_MAXIMA.get(name)
             if top is not None and value > top:
-                raise bad(name, f"at most {top:g} (a factor on the seed's soil moduli)")
+                why = ("a wall that many times stiffer than the fill element against it"
+                       if name == "wall_penalty_factor" else "a factor on the seed's soil moduli")
+                raise bad(name, f"at most {top:g} ({why})")
         return params
 
     return AfterValidator(check)

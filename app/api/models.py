@@ -204,6 +204,10 @@ class MappingSummary(Open):
     fastener_tension_max_N: float
     fastener_compression_max_N: float
     separated_springs: int
+    layer_opening_max_mm: float | None = Field(
+        default=None, description="the widest interlayer gap the settlement opens, mm (the "
+        "track hangs there)")
+    layer_opening_x_m: float | None = Field(default=None, description="where it is, m")
 
 
 class MappingResult(Open):

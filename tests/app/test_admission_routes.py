@@ -117,3 +117,12 @@ def test_a_body_without_repeated_keys_passes_unchanged(client, queue):
                          headers={"Content-Type": "application/json"})
     assert answer.status_code == 202
     assert queue.sent[0][1][1]["line"]["track"] == {"fastener_spacing_m": 0.6}
+
+
+def test_a_wall_penalty_past_its_maximum_is_a_422_naming_it(client, queue):
+    answer = client.post("/v1/simulations",
+                         json={"line": {"track": {"wall_penalty_factor": 5000.0}}})
+    assert answer.status_code == 422, answer.text
+    detail = answer.json()["detail"]
+    assert [e["field"] for e in detail] == ["line.track.wall_penalty_factor"]
+    assert "at most 1000" in answer.json()["message"] and queue.sent == []

@@ -95,3 +95,8 @@ def test_track_maxima_are_the_solvers_and_refused_at_submission():
     assert mirror.TRACK_MAXIMA == materials.TRACK_MAXIMA
     with pytest.raises(ValueError, match="at most 100"):
         ScenarioIn.model_validate({"line": {"track": {"fill_modulus_factor": 1e300}}})
+    with pytest.raises(ValueError, match="at most 1000 .a wall"):
+        ScenarioIn.model_validate({"line": {"track": {"wall_penalty_factor": 5000.0}}})
+    with pytest.raises(ValueError, match="must be positive"):
+        ScenarioIn.model_validate({"line": {"track": {"wall_penalty_factor": 0.0}}})
+    ScenarioIn.model_validate({"line": {"track": {"wall_penalty_factor": 167.0}}})
