@@ -159,6 +159,7 @@ class Evaluation:
     margin: float | None = None
     margins: dict[str, float] = field(default_factory=dict)
     response: RunResponse | None = field(default=None, compare=False, repr=False)
+    hangs: str | None = None  # the run's ``track_hangs`` warning (solver.simulate), if any
 
 
 @dataclass(frozen=True, slots=True)
@@ -366,6 +367,9 @@ class ThresholdSearch:
             warnings.insert(0, f"response not monotonic: safe again at {listed} mm after failing "
                                f"at {unsafe[0]:g} mm; the threshold is below the first failure")
         threshold = None if self._bracket is None else self._bracket[0]
+        at = None if threshold is None else self._at(threshold)
+        if at is not None and at.get("track_hangs"):
+            warnings.append(f"at the threshold ({threshold:.3g} mm) {at['track_hangs']}")
         by_index = {}
         for name in self._criteria:
             lo, hi = self._criterion_bracket(name)
@@ -385,7 +389,8 @@ class ThresholdSearch:
         self.points.append({"amplitude_mm": float(amplitude_mm), "indices": dict(result.indices),
                             "safe": bool(result.safe), "governing": result.governing,
                             "margin": result.margin, "margins": dict(result.margins),
-                            "order": len(self.points) + 1})
+                            "order": len(self.points) + 1,
+                            **({"track_hangs": result.hangs} if result.hangs else {})})
 
     def _at(self, amplitude_mm: float) -> dict[str, Any] | None:
         return next((p for p in self.points if p["amplitude_mm"] == amplitude_mm), None)
@@ -912,6 +917,13 @@ def _as_spec(spec: ThresholdSearchSpec | dict[str, Any]) -> ThresholdSearchSpec:
     return threshold_search_from_dict(spec) if isinstance(spec, dict) else spec
 
 
+def evaluation_from_result(doc: dict[str, Any]) -> Evaluation:
+    """:func:`evaluation_from_summary` of a run's result, with its ``track_hangs`` warning."""
+    hangs = next((w["message"] for w in doc.get("warnings") or []
+                  if isinstance(w, dict) and w.get("code") == "track_hangs"), None)
+    return replace(evaluation_from_summary(doc["summary"]), hangs=hangs)
+
+
 def evaluation_from_summary(summary: dict[str, Any]) -> Evaluation:
     """:class:`Evaluation` from a run's SPEC 3.2 summary (its ``safe``, indices,
     ``governing``, and the smallest of ``margins[k] / limits[k]`` over the enforced limits)."""
@@ -967,7 +979,7 @@ def run_unit(unit: dict[str, Any], progress: Progress | None = None, *,
             nonlocal runs
             runs += len(batch)
             done = simulate_batch_signals(batch, prefixes=prefixes, share_prefix=share_prefix)
-            return [replace(evaluation_from_summary(doc["summary"]),
+            return [replace(evaluation_from_result(doc),
                             response=None if signals is None else RunResponse(signals, sc.limits))
                     for sc, (doc, signals) in zip(batch, done, strict=True)]
 
@@ -985,7 +997,7 @@ def run_unit(unit: dict[str, Any], progress: Progress | None = None, *,
         def evaluate(i: int, amplitude_mm: float) -> Evaluation:
             nonlocal runs
             runs += 1
-            return evaluation_from_summary(simulator(at((i, amplitude_mm)))["summary"])
+            return evaluation_from_result(simulator(at((i, amplitude_mm))))
 
     searches = [ThresholdSearch(**s["search"]) for s in specs]
     outcomes = run_searches(searches, evaluate, evaluate_many, progress)

@@ -613,7 +613,11 @@ def test_real_small_model_predict_agrees_with_the_scan_in_fewer_runs():
     for p, q in zip(predicted["results"], scanned["results"], strict=True):
         (plo, phi), (qlo, qhi) = p["bracket_mm"], q["bracket_mm"]
         assert phi - plo <= 0.5 + 1e-9 and max(plo, qlo) < min(phi, qhi)  # one crossing
-        assert p["governing"] == q["governing"] and p["warnings"] == []
+        assert p["governing"] == q["governing"]
+        # the only warning: the kept springs bridge a gap at the threshold (the bending opens
+        # 2.3 mm under the slab at 45 mm)
+        assert len(p["warnings"]) == len(q["warnings"]) <= 1
+        assert all("the track hangs there" in w for w in p["warnings"] + q["warnings"])
         assert p["thresholds_by_index"].keys() == q["thresholds_by_index"].keys()
         for name, t in p["thresholds_by_index"].items():  # each limit's own, to the tolerance
             u = q["thresholds_by_index"][name]
@@ -909,3 +913,40 @@ def test_a_started_search_near_the_bound_runs_the_bound_not_past_it():
                        lambda i, a: evaluate(a))[0]
     assert max(in_order(out)) == 80.0 and out.threshold_mm is None
     assert any("80 mm" in w for w in out.warnings)
+
+
+def test_a_threshold_where_the_kept_springs_bridge_a_gap_says_so():
+    """The run's ``track_hangs`` warning at the threshold's own amplitude reaches the search's
+    warnings; one at an amplitude past it (unsafe) does not."""
+    def simulator(sc):
+        a = sc.settlement.amplitude_mm
+        safe = a < 12.0
+        summary = {"safe": safe, "governing": "wheel_load_reduction_rate",
+                   "wheel_load_reduction_rate_max": 0.05 * a,
+                   "limits": {"wheel_load_reduction_rate": 0.6},
+                   "margins": {"wheel_load_reduction_rate": 0.6 - 0.05 * a}}
+        warnings = [{"code": "track_hangs", "message": f"gap of {0.1 * a:.3g} mm"}] if a > 5 else []
+        return {"summary": summary, "warnings": warnings}
+
+    for hangs_from_mm, expected in ((5.0, True), (30.0, False)):
+        spec = ThresholdSearchSpec(base=scenario_from_dict({}), speeds_kmh=[350.0],
+                                   transition_lengths_m=[20.0],
+                                   settlements=[SettlementSpec(kind="pier", pier=6)],
+                                   max_amplitude_mm=40.0)
+        (unit,) = plan_units(spec)
+
+        def sim(sc, _from=hangs_from_mm):
+            doc = simulator(sc)
+            if sc.settlement.amplitude_mm <= _from:
+                doc["warnings"] = []
+            return doc
+
+        (res,) = run_unit(unit, simulator=sim)["results"]
+        assert 11.5 <= res["threshold_mm"] < 12.0
+        hangs = [w for w in res["warnings"] if "gap of" in w]
+        assert bool(hangs) is expected, res["warnings"]
+        if expected:
+            assert hangs == [f"at the threshold ({res['threshold_mm']:.3g} mm) gap of "
+                             f"{0.1 * res['threshold_mm']:.3g} mm"]
+            at = next(p for p in res["evaluated"] if p["amplitude_mm"] == res["threshold_mm"])
+            assert at["track_hangs"].startswith("gap of")
