@@ -1085,10 +1085,12 @@ def section_hanging(run: Runner) -> list[str]:
             "The default keeps every interlayer spring bilateral about the hanging shape "
             "(`solver.separated_springs = \"kept\"`, the seed's treatment). \"removed\" makes "
             "each piece the mapping separated a compression-only gap contact with its mapped "
-            "opening: the track hangs and touches down under the wheels (docs/model.md). It is "
-            "not the default because with the friction wall it unloads wheels fully or "
-            "diverges where \"kept\" and the tied wall do not (docs/model.md, a known defect); "
-            "its figures with the friction wall are not to be trusted."]
+            "opening: the track hangs and touches down under the wheels (docs/model.md). Its "
+            "pier-6 threshold is in section 7. The two laws bracket the answer; \"kept\" stays "
+            "the default because the hanging one leans on what the model does not have (a "
+            "closed gap's dashpot, the mortar's bond, the fasteners' clamping limit; "
+            "docs/model.md, \"Runnable since 2026-12-25\"), and a kept run names the gap it "
+            "bridges (`track_hangs`)."]
     if "error" in removed:
         return [*head, "", f"The \"removed\" run failed: {removed['error']}", ""]
     gaps = removed.get("meta", {}).get("gap_contacts", {})
