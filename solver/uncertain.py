@@ -176,9 +176,9 @@ CATALOGUE: tuple[UncertainInput, ...] = (
         "separated_springs", "solver.separated_springs", "kept", "kept", "removed",
         "discrete", "-", "an interlayer separated by the settlement: a spring kept as if it "
         "still touched (default for now, the seed's treatment) or a compression-only gap that "
-        "can close under the train (the physical law; not the default while the friction "
-        "wall's open nodes cannot be integrated at the default step: docs/model.md, "
-        "Separated springs)",
+        "can close under the train (the hanging track; pier 6 at 350 km/h: 2.0 mm against "
+        "11.7 mm kept; not the default while a closed gap's dashpot, the mortar's bond and the "
+        "fasteners' clamping limit are not modelled: docs/model.md, Separated springs)",
         choices=("kept", "removed")),
     UncertainInput(
         "irregularity_draw", "irregularity.seed", 0, _SEEDS[0], _SEEDS[1], "discrete", "-",
