@@ -139,6 +139,9 @@ Progress = Callable[[float], None]
 RunFailure = DivergenceError | ConvergenceError  # a run that counts as unsafe, with a warning
 
 
+HANGS_AT = "at the threshold ("  # how a search's track_hangs warning starts
+
+
 @dataclass(frozen=True, slots=True)
 class Evaluation:
     """The verdict of one run at one amplitude.
@@ -369,7 +372,7 @@ class ThresholdSearch:
         threshold = None if self._bracket is None else self._bracket[0]
         at = None if threshold is None else self._at(threshold)
         if at is not None and at.get("track_hangs"):
-            warnings.append(f"at the threshold ({threshold:.3g} mm) {at['track_hangs']}")
+            warnings.append(f"{HANGS_AT}{threshold:.3g} mm) {at['track_hangs']}")
         by_index = {}
         for name in self._criteria:
             lo, hi = self._criterion_bracket(name)
@@ -1124,7 +1127,14 @@ def _search_row(key: dict[str, Any], results: list[dict[str, Any]],
                                               "bracket_mm", "n_evaluations")},
                 "thresholds_by_index": dict(res.get("thresholds_by_index", {}))}
     evaluated = [{**p, "realization": r["realization"]} for r in results for p in r["evaluated"]]
-    warnings = [f"realisation {r['realization']}: {w}" for r in results for w in r["warnings"]]
+    hanging = [r for r in results if any(w.startswith(HANGS_AT) for w in r["warnings"])]
+    warnings = [f"realisation {r['realization']}: {w}" for r in results for w in r["warnings"]
+                if not w.startswith(HANGS_AT)]
+    if hanging:  # one line for all, not one a realisation: the same gap, amplitudes apart
+        first = next(w for w in hanging[0]["warnings"] if w.startswith(HANGS_AT))
+        warnings.append(f"{len(hanging)} of {len(results)} realisations: the kept springs "
+                        f"bridge an interlayer gap at the threshold (realisation "
+                        f"{hanging[0]['realization']}: {first})")
     governing = Counter(r["governing"] for r in results).most_common(1)[0][0]
     stats = _realisation_stats([r["threshold_mm"] for r in results], spec.max_amplitude_mm)
     if stats["censored"]:

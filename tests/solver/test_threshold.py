@@ -950,3 +950,19 @@ def test_a_threshold_where_the_kept_springs_bridge_a_gap_says_so():
                              f"{0.1 * res['threshold_mm']:.3g} mm"]
             at = next(p for p in res["evaluated"] if p["amplitude_mm"] == res["threshold_mm"])
             assert at["track_hangs"].startswith("gap of")
+
+
+def test_realisations_that_all_hang_at_their_threshold_give_one_warning_line():
+    def hanging(sc):
+        doc = fake_simulator(sc)
+        doc["warnings"] = [{"code": "track_hangs", "message": "gap of 1 mm"}]
+        return doc
+
+    base = Scenario(irregularity=IrregularitySpec(kind="psd", spectrum="china_hsr", seed=0))
+    spec = ThresholdSearchSpec(base=base, speeds_kmh=[350.0], transition_lengths_m=[20.0],
+                               settlements=[SettlementSpec(kind="pier", pier=6)], n_realizations=4)
+    (unit,) = plan_units(spec)
+    row = combine(spec, [run_unit(unit, simulator=hanging)])["rows"][0]
+    lines = [w for w in row["warnings"] if "gap of 1 mm" in w]
+    assert len(lines) == 1 and lines[0].startswith("4 of 4 realisations: the kept springs")
+    assert "realisation 0: at the threshold (" in lines[0]
