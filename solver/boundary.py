@@ -9,7 +9,7 @@ thickness)::
 applied on the far side (``x`` normal) and the bottom (``z`` normal) of the
 structured soil mesh. The near side is not an open boundary: it is the back
 wall of the abutment, a massive pile-founded structure (assumption: rigid), in
-contact with the fill through the seed's strong springs (App. III), horizontal
+contact with the fill through penalty ties (:func:`wall_penalty_stiffness`), horizontal
 (normal) and vertical (tangential) at every node of the face. A ``pier``
 settlement of the abutment moves it as the body it is: its bearings and the
 vertical ties' anchors go down together (:func:`solver.mapping.settlement_gaps`).

@@ -505,7 +505,8 @@ class MappingResult:
     residual: float
     iterations: int
     opening_m: NDArray[np.float64] | None = None
-    # the largest opening of an interlayer (layer) piece and where: the track hanging there
+    # the largest opening the settlement adds to an interlayer (layer) piece (the settled
+    # opening less the undisturbed line's own) and where: the track hanging there
     layer_opening_max_m: float = 0.0
     layer_opening_x_m: float | None = None
 
@@ -629,6 +630,8 @@ def solve_mapping(model: LineModel, settlement: SettlementSpec, *,
         unilateral[model.wall.normal] = True
         unilateral[model.wall.tangential[model.wall.tangential >= 0]] = True
     opening = _openings(model, settled.u, gap, active)
+    # what was open under the track's weight alone (the undisturbed line's own gaps)
+    opening_before = _openings(model, base.u, np.zeros_like(gap), base.active | _slipping(base))
     kinds = {name: int(np.sum(newly_off & p.of_kind(name))) for name in KIND_NAMES
              if np.any(unilateral & p.of_kind(name))}
     return MappingResult(
@@ -639,12 +642,12 @@ def solve_mapping(model: LineModel, settlement: SettlementSpec, *,
         separated_undisturbed=int(np.sum(unilateral & ~(base.active | _slipping(base)))),
         residual=max(base.residual, settled.residual),
         iterations=base.iterations + settled.iterations,
-        opening_m=opening, **_largest_layer_opening(p, opening))
+        opening_m=opening, **_largest_layer_opening(p, opening - opening_before))
 
 
-def _largest_layer_opening(p: Pieces, opening: NDArray[np.float64]) -> dict[str, float | None]:
-    """The largest opening of a layer piece (not a wall tie) and its position."""
-    layer = np.where(p.compression_only, opening, 0.0)
+def _largest_layer_opening(p: Pieces, opened: NDArray[np.float64]) -> dict[str, float | None]:
+    """The largest opening the settlement adds to a layer piece (not a wall tie), and where."""
+    layer = np.where(p.compression_only, opened, 0.0)
     j = int(np.argmax(layer))
     if layer[j] <= 0.0:
         return {"layer_opening_max_m": 0.0, "layer_opening_x_m": None}

@@ -421,8 +421,9 @@ def field_every(scenario: Scenario) -> int:
 
 # A layer opened by the settlement this wide or more is named in a kept run's warnings
 # (assumption: 1 % of the rail's 0.8 mm deflection under a wheel on the default line. Pier 6,
-# 350 km/h, hanging: at 1.4 mm the largest opening is 1 um and the wheel-load reduction rate
-# 0.128, near the unsettled 0.117; at 2.0 mm 0.27 mm and 0.316; docs/model.md)
+# 350 km/h, hanging: at 1.4 mm the settlement opens no layer and the wheel-load reduction
+# rate is 0.128, near the unsettled 0.117; at 2.0 mm it opens 0.27 mm, and 0.316; the
+# undisturbed line's own gaps, under 1 um, do not count: MappingResult.layer_opening_max_m)
 HANGING_WARN_M = 1e-5
 
 

@@ -139,7 +139,8 @@ Progress = Callable[[float], None]
 RunFailure = DivergenceError | ConvergenceError  # a run that counts as unsafe, with a warning
 
 
-HANGS_AT = "at the threshold ("  # how a search's track_hangs warning starts
+# how a search's track_hangs warning starts: at its threshold, or at its highest safe run
+HANGS_AT = ("at the threshold (", "at the highest safe amplitude (")
 
 
 @dataclass(frozen=True, slots=True)
@@ -370,9 +371,12 @@ class ThresholdSearch:
             warnings.insert(0, f"response not monotonic: safe again at {listed} mm after failing "
                                f"at {unsafe[0]:g} mm; the threshold is below the first failure")
         threshold = None if self._bracket is None else self._bracket[0]
-        at = None if threshold is None else self._at(threshold)
+        # the run the answer rests on: the threshold's, or with none found the highest safe one
+        safe = [p for p in points if p["safe"]]
+        at = self._at(threshold) if threshold is not None else (safe[-1] if safe else None)
         if at is not None and at.get("track_hangs"):
-            warnings.append(f"{HANGS_AT}{threshold:.3g} mm) {at['track_hangs']}")
+            where = HANGS_AT[0] if threshold is not None else HANGS_AT[1]
+            warnings.append(f"{where}{at['amplitude_mm']:.3g} mm) {at['track_hangs']}")
         by_index = {}
         for name in self._criteria:
             lo, hi = self._criterion_bracket(name)

@@ -625,8 +625,9 @@ ATTRIBUTION: list[tuple[str, str, dict[str, Any]]] = [
      {"line": {"track": LOW_BAND_DAMPING}}),
     ("separated springs removed", "kept → removed (each a gap contact; a hanging track)",
      {"solver": {"separated_springs": "removed"}}),
-    ("wall penalty 167", "10 → 167 × E/h (the seed's strong spring, 1e11 per m², the default "
-     "before)", {"line": {"track": {"wall_penalty_factor": 1.0e11 * 0.5 / 3.0e8}}}),
+    ("wall penalty 167", "10 → 167 × E/h (the seed's strong spring, 1e11 per m², in the fill "
+     "rows; 1.33 and 0.6 of it in the gravel and protection rows)",
+     {"line": {"track": {"wall_penalty_factor": 1.0e11 * 0.5 / 3.0e8}}}),
 ]
 ATTRIBUTION_INDICES = ["rail_displacement_max_mm", "wheel_rail_force_max_kN",
                        "wheel_rail_force_min_kN", "wheel_load_reduction_rate_max",
@@ -1013,7 +1014,7 @@ def abutment_search(run: Runner) -> dict[str, Any]:
     from dataclasses import replace
 
     from solver.batch import simulate_batch_signals
-    from solver.threshold import RunResponse, evaluation_from_summary, search_threshold
+    from solver.threshold import RunResponse, evaluation_from_result, search_threshold
 
     def scenarios(amplitudes: list[float]):
         return [scenario_from_dict(run._with_solver(seed_cases.abutment_with_fill(a)))
@@ -1021,8 +1022,7 @@ def abutment_search(run: Runner) -> dict[str, Any]:
 
     def many(amplitudes: list[float]):  # verdicts with the runs' signals, for the forecasts
         batch = scenarios(amplitudes)
-        return [replace(evaluation_from_summary(doc["summary"]),
-                        response=RunResponse(signals, sc.limits))
+        return [replace(evaluation_from_result(doc), response=RunResponse(signals, sc.limits))
                 for sc, (doc, signals) in zip(batch, simulate_batch_signals(batch), strict=True)]
 
     return run._cached("abutment_with_fill_threshold_350kmh", lambda: search_threshold(

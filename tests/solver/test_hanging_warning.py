@@ -42,3 +42,19 @@ def test_a_kept_run_warns_where_the_settlement_opens_a_layer(line, amplitude_mm,
     # a hanging run models the gap itself: no warning
     removed = replace(kept, solver=replace(kept.solver, separated_springs="removed"))
     assert hanging_track_warning(removed, mapping) is None
+
+
+def test_a_gap_the_line_has_without_settlement_is_not_the_settlements():
+    """A smooth wall leaves the slab's end 0.09 mm off its mortar under the track's weight
+    alone: that gap is the line's, the same with or without a settlement, so it warns of
+    nothing; 1.4 mm at pier 6 opens it 0.65 mm more, which does."""
+    sc = scenario_from_dict({"line": {"abutment_interface": "free"}})
+    model = build_line_model(sc.line, sc.solver)
+    for amplitude_mm, hangs in ((0.0, False), (1.4, True)):
+        settlement = SettlementSpec(kind="pier", pier=6, amplitude_mm=amplitude_mm)
+        mapping = solve_mapping(model, settlement)
+        assert mapping.opening_m.max() > 0.05e-3  # the line's own gap is there either way
+        warning = hanging_track_warning(replace(sc, settlement=settlement), mapping)
+        assert (warning is not None) is hangs
+        if hangs:
+            assert mapping.layer_opening_max_m == pytest.approx(0.6485e-3, rel=0.02)

@@ -622,6 +622,7 @@ def test_real_small_model_predict_agrees_with_the_scan_in_fewer_runs():
         for name, t in p["thresholds_by_index"].items():  # each limit's own, to the tolerance
             u = q["thresholds_by_index"][name]
             assert (t is None and u is None) or abs(t - u) < 0.5, (name, t, u)
+    assert len(predicted["results"][0]["warnings"]) == 1  # the bending's
     pier = predicted["results"][1]["thresholds_by_index"]
     assert 60.0 < pier["wheel_load_reduction_rate"] < 70.0 < pier["carbody_acc_ms2"] < 80.0
     bend = predicted["results"][0]["thresholds_by_index"]
@@ -966,3 +967,22 @@ def test_realisations_that_all_hang_at_their_threshold_give_one_warning_line():
     lines = [w for w in row["warnings"] if "gap of 1 mm" in w]
     assert len(lines) == 1 and lines[0].startswith("4 of 4 realisations: the kept springs")
     assert "realisation 0: at the threshold (" in lines[0]
+
+
+def test_no_threshold_below_the_bound_names_the_gap_at_the_highest_safe_run():
+    def always_safe(sc):
+        a = sc.settlement.amplitude_mm
+        return {"summary": {"safe": True, "governing": "wheel_load_reduction_rate",
+                            "wheel_load_reduction_rate_max": 0.001 * a,
+                            "limits": {"wheel_load_reduction_rate": 0.6},
+                            "margins": {"wheel_load_reduction_rate": 0.6 - 0.001 * a}},
+                "warnings": [{"code": "track_hangs", "message": f"gap of {a:g} mm"}] if a else []}
+
+    spec = ThresholdSearchSpec(base=scenario_from_dict({}), speeds_kmh=[350.0],
+                               transition_lengths_m=[20.0],
+                               settlements=[SettlementSpec(kind="pier", pier=6)],
+                               max_amplitude_mm=40.0)
+    (unit,) = plan_units(spec)
+    (res,) = run_unit(unit, simulator=always_safe)["results"]
+    assert res["threshold_mm"] is None
+    assert "at the highest safe amplitude (40 mm) gap of 40 mm" in res["warnings"]

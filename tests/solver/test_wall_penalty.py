@@ -16,7 +16,10 @@ from solver.scenario import LineSpec, SolverSpec, scenario_from_dict
 from solver.simulate import plan_run, prepare_run, run_input, simulate
 from solver.vehicle import build_train, resolve_vehicle
 
-SEED_FACTOR = 1.0e11 * 0.5 / 3.0e8  # the seed's strong spring per m2 as a multiple of E/h
+# the seed's strong spring per m2 as a multiple of E/h in the fill rows (3e8 Pa; the former
+# wall was 1e11 per m2 at every node, so this is 1.33 and 0.6 of it in the gravel and
+# protection rows)
+SEED_FACTOR = 1.0e11 * 0.5 / 3.0e8
 
 
 def test_the_penalty_is_the_factor_times_e_over_h_on_each_nodes_tributary_area():
@@ -69,7 +72,7 @@ def test_the_default_step_resolves_a_wall_touch_down_at_the_default_penalty(fact
     assert bool(ratio.max() <= GAP_RESOLUTION_MAX) is resolved
     if resolved:  # with a margin of 4 (measured 0.11)
         assert ratio.max() < 0.25 * GAP_RESOLUTION_MAX
-    else:  # the seed's: 1.34 at the node the train closes
+    else:  # 1.82 at the top node (the former uniform wall: 1.36, and 1.34 at the node closed)
         assert ratio.max() > 2.0 * GAP_RESOLUTION_MAX
 
 
