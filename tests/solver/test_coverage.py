@@ -61,7 +61,9 @@ def test_simulation_result_carries_the_warnings():
     result = simulate(scenario_from_dict({
         "settlement": {"kind": "pier", "pier": 6, "amplitude_mm": 5.0},
         "run": {"start_m": 20.0, "distance_m": 6.0}, "outputs": {"time_histories": False}}))
-    assert codes(result["warnings"]) == ["run_misses_settled_zone", "run_misses_transition"]
+    # and the kept springs bridge the gap 5 mm at pier 6 opens under the slab at the abutment
+    assert codes(result["warnings"]) == ["run_misses_settled_zone", "run_misses_transition",
+                                         "track_hangs"]
     assert result["summary"]["safe"] in (True, False)  # the verdict is still given
 
 
