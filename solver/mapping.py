@@ -624,14 +624,15 @@ def solve_mapping(model: LineModel, settlement: SettlementSpec, *,
     # the state the dynamic run inherits: a wall tie sliding under the settlement sticks
     # again under the train, whose load pushes the fill down, against the slide
     active = settled.active | _slipping(settled)
-    newly_off = (base.active | _slipping(base)) & ~active
+    before = base.active | _slipping(base)  # the undisturbed line's state
+    newly_off = before & ~active
     unilateral = p.compression_only.copy()  # the layers, and a wall in contact (not tied)
     if model.wall is not None:
         unilateral[model.wall.normal] = True
         unilateral[model.wall.tangential[model.wall.tangential >= 0]] = True
     opening = _openings(model, settled.u, gap, active)
     # what was open under the track's weight alone (the undisturbed line's own gaps)
-    opening_before = _openings(model, base.u, np.zeros_like(gap), base.active | _slipping(base))
+    opening_before = _openings(model, base.u, np.zeros_like(gap), before)
     kinds = {name: int(np.sum(newly_off & p.of_kind(name))) for name in KIND_NAMES
              if np.any(unilateral & p.of_kind(name))}
     return MappingResult(
@@ -639,7 +640,7 @@ def solve_mapping(model: LineModel, settlement: SettlementSpec, *,
         slab_m=m.slab.values(du, x), base_plate_m=m.base_plate.values(du, x),
         girder_m=m.girder.values(du, x), **_under_rail(model, base, settled, gap),
         active=active, separated_by_kind=kinds,
-        separated_undisturbed=int(np.sum(unilateral & ~(base.active | _slipping(base)))),
+        separated_undisturbed=int(np.sum(unilateral & ~before)),
         residual=max(base.residual, settled.residual),
         iterations=base.iterations + settled.iterations,
         opening_m=opening, **_largest_layer_opening(p, opening - opening_before))

@@ -122,6 +122,12 @@ def bad(field: str, message: str) -> PydanticCustomError:
     return PydanticCustomError("physics", message, {"field": field})
 
 
+# why a track parameter has its maximum (solver.materials.TRACK_MAXIMA)
+_MODULI_WHY = "a factor on the seed's soil moduli"
+_MAXIMUM_WHY = {"wall_penalty_factor": "a wall that many times stiffer than the fill element "
+                                       "against it"}
+
+
 def _positive_params() -> Any:
     """Parameters by name: damping, gaps, ratios and friction may be zero, everything else
     (stiffness, mass, inertia, lengths, moduli, and the soil's Rayleigh frequencies) must be
@@ -134,9 +140,7 @@ def _positive_params() -> Any:
                 raise bad(name, "must be positive")
             top = mirror.TRACK_MAXIMA.get(name)
             if top is not None and value > top:
-                why = ("a wall that many times stiffer than the fill element against it"
-                       if name == "wall_penalty_factor" else "a factor on the seed's soil moduli")
-                raise bad(name, f"at most {top:g} ({why})")
+                raise bad(name, f"at most {top:g} ({_MAXIMUM_WHY.get(name, _MODULI_WHY)})")
         return params
 
     return AfterValidator(check)
