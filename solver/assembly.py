@@ -158,6 +158,24 @@ class LineModel:
                         t.ca_mortar_bond_strength_Pa * 0.5 * t.slab_width_m * p.length_m, 0.0)
 
     @property
+    def preload_m(self) -> NDArray[np.float64]:
+        """(n_pieces,) gap each piece carries with no settlement, m: the clips' clamping force
+        F over each fastener's pad and clips (solver.fastener_law "clamped"), ``-F/k`` on
+        the pad (pressed by F) and ``+F/k`` on the clips (pulled by F); 0 elsewhere."""
+        p, force = self.pieces, self.track.fastener_clamp_force_N
+        pad = p.of_kind("fastener") & p.compression_only
+        clip = p.of_kind("fastener_clip")
+        out = np.zeros(p.n)
+        out[pad] = -force / p.k_N_m[pad]
+        out[clip] = force / p.k_N_m[clip]
+        return out
+
+    @property
+    def pads(self) -> NDArray[np.bool_]:
+        """(n_pieces,) the fasteners' rail pads that can lift off (none when "linear")."""
+        return self.pieces.of_kind("fastener") & self.pieces.compression_only
+
+    @property
     def n_dof(self) -> int:
         return int(self.M.shape[0])
 
@@ -268,7 +286,7 @@ def extension_bed(soil: SoilMesh, K_soil: sp.csr_array, band_m: float) -> tuple[
 
 def _pieces(geometry: LineGeometry, layout: TrackLayout, meshes: LineMeshes,
             track: TrackParameters, beta_girder: float, beta_soil: float, K_soil: sp.csr_array,
-            wall_interface: str) -> Pieces:
+            wall_interface: str, fastener_law: str = "linear") -> Pieces:
     rail, slab, plate, girder, soil = (meshes.rail, meshes.slab, meshes.base_plate, meshes.girder,
                                        meshes.soil)
     k_il, c_il = track.interlayer_stiffness_N_m2, track.interlayer_damping_Ns_m2
@@ -277,9 +295,7 @@ def _pieces(geometry: LineGeometry, layout: TrackLayout, meshes: LineMeshes,
     boundary += abutment_wall(soil, track, wall_interface, beta_soil)
     K_bounded = sp.csr_array(K_soil + assemble_pieces(boundary, n_dof).matrices()[0])
     k_bed, c_bed = extension_bed(soil, K_bounded, track.slab_length_m)
-    groups: list[PieceRows] = [
-        point_springs(rail, slab, layout.fastener_x_m, track.fastener_stiffness_N_m,
-                      track.fastener_damping_Ns_m, "fastener"),
+    groups: list[PieceRows] = [*_fasteners(rail, slab, layout.fastener_x_m, track, fastener_law),
         distributed_layer(slab, plate, track.ca_mortar_stiffness_N_m2,
                           track.ca_mortar_damping_Ns_m2, "ca_mortar", True),
         distributed_layer(plate, girder, k_il, c_il, "plate_girder", True),
@@ -297,6 +313,24 @@ def _pieces(geometry: LineGeometry, layout: TrackLayout, meshes: LineMeshes,
             groups.append(point_springs(girder, None, [x], k_b, beta_girder * k_b, "bearing",
                                         pier=pier))
     return assemble_pieces(groups + boundary, n_dof)
+
+
+def _fasteners(rail: BeamMesh, slab: BeamMesh, x_m: NDArray[np.float64],
+               track: TrackParameters, law: str) -> list[PieceRows]:
+    """The fasteners: one spring each ("linear"), or ("clamped") a rail pad in compression
+    only (the fastener's stiffness less the clips', and its dashpot) beside the clips
+    (bilateral, undamped: assumption, the pad's elastomer is what damps); the clamping
+    force preloads both (:attr:`LineModel.preload_m`), so that, pad pressed, the pair is the
+    linear fastener (docs/model.md "The fasteners' clamping limit")."""
+    k, c = track.fastener_stiffness_N_m, track.fastener_damping_Ns_m
+    if law == "linear":
+        return [point_springs(rail, slab, x_m, k, c, "fastener")]
+    if law != "clamped":
+        raise InvalidModelError(f"solver.fastener_law: unknown law {law!r}",
+                                field="solver.fastener_law")
+    k_clip = track.fastener_clip_stiffness_N_m
+    return [point_springs(rail, slab, x_m, k - k_clip, c, "fastener", compression_only=True),
+            point_springs(rail, slab, x_m, k_clip, 0.0, "fastener_clip")]
 
 
 def girder_on_bearings(length_m: float, track: TrackParameters, element_length_m: float
@@ -378,7 +412,7 @@ def build_line_model(line: LineSpec, mesh: SolverSpec, *,
     ray_g, ray_s = damping["girder"]["rayleigh"], damping["soil"]["rayleigh"]
     K_soil, M_soil = soil_matrices(soil, n_dof)
     pieces = _pieces(geometry, layout, meshes, track, ray_g[1], ray_s[1], K_soil,
-                     line.abutment_interface)
+                     line.abutment_interface, getattr(mesh, "fastener_law", "linear"))
     K_el, M, C_el = _element_matrices(meshes, (K_soil, M_soil), ray_g, ray_s, n_dof)
     gravity = sum(beam_gravity(b, n_dof) for b in (rail, slab, plate))
     info = {"dofs": n_dof, "rail_nodes": rail.x_m.size, "slabs": layout.slab_x_m.shape[0],

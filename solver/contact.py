@@ -120,7 +120,8 @@ GAP_FLOOR_M = 1e-9
 
 @dataclass(frozen=True, slots=True)
 class GapContacts:
-    """Interlayer pieces separated in the static mapping, as compression-only gap contacts.
+    """Interlayer pieces separated in the static mapping, as compression-only gap contacts,
+    and the rail pads that may lift off (solver.fastener_law "clamped").
 
     Piece j's compression is ``e_j = coeff_j . u[dofs_j] - opening_j`` (the same row g as
     in the mapping, about the settled state, where it is open by ``opening_j``); it
@@ -128,6 +129,11 @@ class GapContacts:
     0)`` while it stays closed: the piece's own spring and dashpot, never tensile
     (docs/model.md, "A closed gap's dashpot"); it applies ``-coeff_j P_j`` at its DOFs, as a
     wheel contact does. Sorted by position.
+
+    A pad that may lift off is the same law with spring and dashpot negative: its row is
+    the fastener's elongation, its opening the pad's compression at rest, so that pulled
+    past it the pad's spring and dashpot are taken off the fastener (``P = k max(e + (c/k)
+    de/dt, 0)`` for either sign; docs/model.md "The fasteners' clamping limit").
 
     dofs, coeff : (q, w) global DOFs and weights of each row (padded with weight 0).
     k_N_m, x_m, opening_m : (q,) stiffness, position and opening (m) of each piece.
@@ -154,11 +160,14 @@ class GapContacts:
                 raise InvalidModelError(f"gap {name} must have shape ({q},)")
         if np.any(np.diff(self.x_m) < 0):
             raise InvalidModelError("gap contacts must be sorted by position")
-        if np.any(self.opening_m < 0) or np.any(self.k_N_m <= 0):
-            raise InvalidModelError("gap openings must be >= 0 and stiffnesses > 0")
-        if self.c_Ns_m is not None and (self.c_Ns_m.shape != (q,) or np.any(self.c_Ns_m < 0)
+        if np.any(self.opening_m < 0) or np.any(self.k_N_m == 0) \
+                or not np.all(np.isfinite(self.k_N_m)):
+            raise InvalidModelError("gap openings must be >= 0 and stiffnesses finite, not 0")
+        if self.c_Ns_m is not None and (self.c_Ns_m.shape != (q,)
+                                        or np.any(self.c_Ns_m * self.k_N_m < 0)
                                         or not np.all(np.isfinite(self.c_Ns_m))):
-            raise InvalidModelError(f"gap dashpots must have shape ({q},), finite and >= 0")
+            raise InvalidModelError(f"gap dashpots must have shape ({q},), finite and of "
+                                    "their spring's sign")
 
     @property
     def n(self) -> int:
@@ -193,7 +202,8 @@ class GapContacts:
         if rate_m_s is None or self.c_Ns_m is None:
             return spring
         held = (e_m if before_m is None else before_m) > 0.0
-        return np.where(held, np.maximum(self.k_N_m * e_m + self.c_Ns_m * rate_m_s, 0.0), spring)
+        return np.where(held, self.k_N_m * np.maximum(e_m + self.c_Ns_m / self.k_N_m * rate_m_s,
+                                                      0.0), spring)
 
     def step_law(self, a1: float, opening_m: NDArray[np.float64], before_m: NDArray[np.float64],
                  g_w2: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -203,9 +213,10 @@ class GapContacts:
     @staticmethod
     def law(e_m: NDArray[np.float64], offset_N: NDArray[np.float64], slope_N_m: NDArray[np.float64]
             ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Force ``max(slope e + offset, 0)`` and its slope (see :meth:`step_law`)."""
+        """Force ``max(slope e + offset, 0)`` and its slope (see :meth:`step_law`); ``min(..,
+        0)`` for a lifting pad's negative slope."""
         f = slope_N_m * e_m + offset_N
-        on = f > 0.0
+        on = f * slope_N_m > 0.0
         return np.where(on, f, 0.0), np.where(on, slope_N_m, 0.0)
 
     def live(self, wheel_x_m: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:

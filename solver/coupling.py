@@ -221,7 +221,8 @@ class GapCoupler:
             self.rows[c0:c1] = factor.solve(rhs).T
         self.column_solves = q
         self.Fgg = np.einsum("ik,jik->ij", gaps.coeff, self.rows[:, gaps.dofs])
-        self.ratio = gaps.k_N_m * np.diagonal(self.Fgg)  # k g K_eff^-1 g^T of each piece
+        # |k| g K_eff^-1 g^T of each piece (a lifting pad's spring is negative)
+        self.ratio = np.abs(gaps.k_N_m) * np.diagonal(self.Fgg)
         self.unresolved = np.flatnonzero(self.ratio > GAP_RESOLUTION_MAX)
         self.lo, self.hi = gaps.live(path.x_m)
         self.in_window = np.zeros(q, dtype=bool)

@@ -94,6 +94,11 @@ def discretisation(solver) -> Discretisation:
             "solver.fidelity: the preview keeps every interlayer spring; a hanging track "
             "(separated_springs 'removed') needs the full time step to resolve its "
             "touch-downs", field="solver.fidelity")
+    if getattr(solver, "fastener_law", "linear") == "clamped":
+        raise InvalidModelError(
+            "solver.fidelity: the preview keeps the fasteners linear; a rail lifting off its "
+            "pads (fastener_law 'clamped') needs the full time step to resolve its reseating",
+            field="solver.fidelity")
     c = PREVIEW
     return replace(full, fidelity="preview", dt_s=solver.dt_s * c.dt_factor,
                    soil_element_height_m=solver.soil_element_size_m * c.soil_height_factor,

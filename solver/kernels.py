@@ -394,8 +394,10 @@ def _gauss_solve(J, b, x):  # type: ignore[no-untyped-def]
 @_jit
 def _gap_force(x, k, b):  # type: ignore[no-untyped-def]
     """A piece's max(k x + b, 0) (k, b: its slope and offset in the step; b = 0 and k its
-    spring unless it was closed at the last level, solver.contact.gap_step_law)."""
-    return max(k * x + b, 0.0)
+    spring unless it was closed at the last level, solver.contact.gap_step_law); min(k x +
+    b, 0) for a lifting pad's negative slope (solver.contact.GapContacts)."""
+    f = k * x + b
+    return f if f * k > 0.0 else 0.0
 
 
 @_jit
@@ -438,7 +440,7 @@ def _newton_mixed(d0, F, gm, kfac, kl, bl, m, x, tol, max_iter, lam_min
             if i < m:
                 D[i] = np.sqrt(max(x[i], 0.0)) * kfac
             else:
-                D[i] = kl[i - m] if _gap_force(x[i], kl[i - m], bl[i - m]) > 0.0 else 0.0
+                D[i] = kl[i - m] if _gap_force(x[i], kl[i - m], bl[i - m]) != 0.0 else 0.0
             if D[i] != 0.0:
                 on[k] = i
                 k += 1

@@ -550,6 +550,14 @@ class MappingResult:
     # opening less the undisturbed line's own) and where: the track hanging there
     layer_opening_max_m: float = 0.0
     layer_opening_x_m: float | None = None
+    # solver.fastener_law "clamped": each rail pad's compression (g·u - s, the clamping
+    # force's preload in s) in the settled and in the undisturbed state, m, (n_pieces,) (NaN
+    # for the other pieces; None: linear fasteners); the largest lift-off (a pad's opening)
+    # and where
+    pad_compression_m: NDArray[np.float64] | None = None
+    pad_rest_m: NDArray[np.float64] | None = None
+    fastener_lift_max_m: float = 0.0
+    fastener_lift_x_m: float | None = None
 
     def rail_irregularity_m(self, x_m: ArrayLike) -> NDArray[np.float64]:
         """Rail deformation change at any x on the rail (Hermite), same shape as x, m."""
@@ -568,8 +576,11 @@ class MappingResult:
     def separated_springs(self) -> int:
         return int(sum(self.separated_by_kind.values()))
 
-    def summary(self) -> dict[str, float | int | dict[str, int]]:
+    def summary(self) -> dict[str, float | int | dict[str, int] | None]:
         f = self.fastener_force_N[np.isfinite(self.fastener_force_N)]
+        lift = {} if self.pad_compression_m is None else {  # "clamped" fasteners only
+            "fastener_lift_max_mm": 1e3 * self.fastener_lift_max_m,
+            "fastener_lift_x_m": self.fastener_lift_x_m}
         return {
             "rail_down_max_mm": max(0.0, 1e3 * float(np.max(self.rail_m))),
             "rail_up_max_mm": max(0.0, -1e3 * float(np.min(self.rail_m))),
@@ -580,6 +591,7 @@ class MappingResult:
             "separated_undisturbed": self.separated_undisturbed,
             "layer_opening_max_mm": 1e3 * self.layer_opening_max_m,
             "layer_opening_x_m": self.layer_opening_x_m,
+            **lift,
             "residual_relative": self.residual,
             "iterations": self.iterations,
         }
@@ -623,10 +635,14 @@ def _under_rail(model: LineModel, base: ContactSolution, settled: ContactSolutio
                 gap: NDArray[np.float64]) -> dict[str, NDArray]:
     """Force changes and separation flags at the rail nodes, (n,) each."""
     p, x = model.pieces, model.meshes.rail.x_m
-    df = p.forces_N(settled.u, gap, settled.active) - p.forces_N(base.u, None, base.active)
-    fastener = p.of_kind("fastener")
+    preload = model.preload_m
+    df = (p.forces_N(settled.u, gap, settled.active)
+          - p.forces_N(base.u, preload, base.active))
+    fastener = p.of_kind("fastener", "fastener_clip")  # a pad and its clips: one fastener
+    at = np.searchsorted(x, p.x_m[fastener])
     force = np.full(x.size, np.nan)
-    force[np.searchsorted(x, p.x_m[fastener])] = df[fastener]
+    force[at] = 0.0
+    np.add.at(force, at, df[fastener])
     separated = np.zeros(x.size, dtype=bool)
     kept = settled.active | _slipping(settled)
     separated[_nearest(x, p.x_m[(base.active | _slipping(base)) & ~kept])] = True
@@ -647,7 +663,8 @@ def solve_mapping(model: LineModel, settlement: SettlementSpec, *,
     low_rank : solve the active sets with :class:`LowRankStatics` (False: one sparse LU per
     active set, the reference path).
     """
-    gap = settlement_gaps(model, settlement)
+    preload = model.preload_m  # the clamping force on pads and clips (0: linear fasteners)
+    gap = settlement_gaps(model, settlement) + preload
     lowrank: LowRankStatics | None = None
     if low_rank:
         try:  # one factor for every active set of both solves (the direct path if it fails)
@@ -655,8 +672,8 @@ def solve_mapping(model: LineModel, settlement: SettlementSpec, *,
         except SingularSystemError:
             lowrank = None
     capacity = model.bond_capacity_N
-    base = solve_contact(model.K_elements, model.pieces, model.track_gravity_N, wall=model.wall,
-                         lowrank=lowrank, capacity_N=capacity)
+    base = solve_contact(model.K_elements, model.pieces, model.track_gravity_N, preload,
+                         wall=model.wall, lowrank=lowrank, capacity_N=capacity)
     settled = solve_contact(model.K_elements, model.pieces, model.track_gravity_N, gap,
                             active=base.active, wall=model.wall, lowrank=lowrank,
                             capacity_N=capacity, broken=base.broken)
@@ -675,9 +692,19 @@ def solve_mapping(model: LineModel, settlement: SettlementSpec, *,
         unilateral[model.wall.tangential[model.wall.tangential >= 0]] = True
     opening = _openings(model, settled.u, gap, active)
     # what was open under the track's weight alone (the undisturbed line's own gaps)
-    opening_before = _openings(model, base.u, np.zeros_like(gap), before)
+    opening_before = _openings(model, base.u, preload, before)
     kinds = {name: int(np.sum(newly_off & p.of_kind(name))) for name in KIND_NAMES
              if np.any(unilateral & p.of_kind(name))}
+    pads = model.pads
+    pad: dict[str, object] = {}
+    if pads.any():
+        compression = np.where(pads, p.G @ settled.u - gap, np.nan)
+        lift = np.where(pads, opening, 0.0)
+        j = int(np.argmax(lift))
+        pad = {"pad_compression_m": compression,
+               "pad_rest_m": np.where(pads, p.G @ base.u - preload, np.nan),
+               "fastener_lift_max_m": float(lift[j]),
+               "fastener_lift_x_m": float(p.x_m[j]) if lift[j] > 0.0 else None}
     return MappingResult(
         rail_x_m=x, rail_m=du[m.rail.dofs[:, 0]], rail_rotation=du[m.rail.dofs[:, 1]],
         slab_m=m.slab.values(du, x), base_plate_m=m.base_plate.values(du, x),
@@ -686,12 +713,12 @@ def solve_mapping(model: LineModel, settlement: SettlementSpec, *,
         separated_undisturbed=int(np.sum(unilateral & ~before)),
         residual=max(base.residual, settled.residual),
         iterations=base.iterations + settled.iterations,
-        opening_m=opening, **_largest_layer_opening(p, opening - opening_before))
+        opening_m=opening, **_largest_layer_opening(p, opening - opening_before), **pad)
 
 
 def _largest_layer_opening(p: Pieces, opened: NDArray[np.float64]) -> dict[str, float | None]:
     """The largest opening the settlement adds to a layer piece (not a wall tie), and where."""
-    layer = np.where(p.compression_only, opened, 0.0)
+    layer = np.where(p.compression_only & ~p.of_kind("fastener"), opened, 0.0)
     j = int(np.argmax(layer))
     if layer[j] <= 0.0:
         return {"layer_opening_max_m": 0.0, "layer_opening_x_m": None}

@@ -50,10 +50,18 @@ class TrackParameters:
     fastener_damping_Ns_m: float = 5.0e4  # assumption: inside REFERENCE §2 range 3.6-7.5e4
     fastener_spacing_m: float = 0.63  # REFERENCE §2: CRTS I 0.629 m
     # the tension a fastener holds before the rail lifts off its pad: a WJ-8's two W1 clips
-    # at >= 9 kN each (TB/T 3395.5-2015, from a manufacturer's sheet; docs/model.md). The
-    # fasteners stay linear: a run whose settlement pulls one harder says so (warning
-    # fastener_beyond_clamp), it does not follow the lift-off
+    # at >= 9 kN each (TB/T 3395.5-2015, from a manufacturer's sheet; docs/model.md). With
+    # solver.fastener_law "linear" (default) the fasteners stay linear and a run whose
+    # settlement pulls one harder says so (warning fastener_beyond_clamp); "clamped" follows
+    # the lift-off: pad and clip in parallel, the clips preloaded by this force
     fastener_clamp_force_N: float = 18.0e3
+    # the clips' stiffness, which alone holds a rail lifted off its pad ("clamped"): two W1
+    # clips, each >= 9 kN at its 14 mm spring travel (WJ-8 component sheet, as the clamp force
+    # above); assumption: a clip's characteristic is linear through zero, so its stiffness is
+    # its secant 9 kN / 14 mm = 0.64 kN/mm (the Skl 3's 2 x 10 kN at 13 mm gives 1.54 kN/mm
+    # for the pair); the middle bend's stop after about 1 mm of lift (no figure found) is not
+    # modelled: a run reports the largest lift-off
+    fastener_clip_stiffness_N_m: float = 2.0 * 9.0e3 / 0.014
     # --- track slab ---
     slab_E_Pa: float = 36.5e9  # seed App. III
     slab_I_m4: float = 1.372e-3  # seed App. III; = 2.4 m x 0.19 m section (derived)
@@ -157,6 +165,11 @@ class TrackParameters:
             if getattr(self, name) > top:
                 raise InvalidModelError(f"line.track.{name}: at most {top:g}",
                                         field=f"line.track.{name}")
+        if self.fastener_clip_stiffness_N_m >= self.fastener_stiffness_N_m:
+            raise InvalidModelError(
+                "line.track.fastener_clip_stiffness_N_m: must be below fastener_stiffness_N_m "
+                "(the clips are part of the fastener, beside its pad)",
+                field="line.track.fastener_clip_stiffness_N_m")
 
 
 # Upper bounds (assumption): a modulus factor of 100 makes the subgrade's 60-400 MPa layers
@@ -171,8 +184,8 @@ TRACK_MAXIMA: dict[str, float] = {"subgrade_modulus_factor": 100.0, "fill_modulu
 
 _MUST_BE_POSITIVE = (
     "rail_E_Pa", "rail_I_m4", "rail_mass_kg_m", "fastener_stiffness_N_m", "fastener_spacing_m",
-    "fastener_clamp_force_N", "slab_E_Pa", "slab_I_m4", "slab_length_m",
-    "ca_mortar_stiffness_N_m2", "base_plate_E_Pa",
+    "fastener_clamp_force_N", "fastener_clip_stiffness_N_m", "slab_E_Pa", "slab_I_m4",
+    "slab_length_m", "ca_mortar_stiffness_N_m2", "base_plate_E_Pa",
     "base_plate_I_m4", "slabs_per_base_plate_bridge", "slabs_per_base_plate_subgrade",
     "interlayer_stiffness_N_m2", "girder_E_Pa", "girder_I_m4", "girder_mass_kg_m",
     "bearing_stiffness_N_m", "soil_thickness_m", "soil_damping_f1_Hz", "soil_damping_f2_Hz",

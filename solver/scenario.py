@@ -133,6 +133,12 @@ class SolverSpec:
     # at a stiffness the default 1e-4 s step cannot integrate (docs/model.md "Separated
     # springs in the dynamic run")
     separated_springs: Literal["kept", "removed"] = "kept"
+    # the fasteners: "linear" (default for now: the seed's, one spring whatever its tension)
+    # or "clamped" (a rail pad in compression only, preloaded by the clips' clamping force,
+    # beside the clips: pulled past line.track.fastener_clamp_force_N the rail lifts off its
+    # pad and only the clips hold it, in the mapping and in the dynamic run; docs/model.md
+    # "The fasteners' clamping limit")
+    fastener_law: Literal["linear", "clamped"] = "linear"
     # "full": the discretisation above; "preview": a coarser one of the same model for
     # what-if (solver.fidelity; how close it comes: bench/bench_preview.py, bench/RESULTS.md)
     fidelity: Literal["full", "preview"] = "full"

@@ -372,21 +372,45 @@ class RunSetup:
 
 def run_active_set(scenario: Scenario, mapping: MappingResult) -> NDArray[np.bool_] | None:
     """Interlayer state of the dynamic run: the mapping's (``separated_springs = "removed"``)
-    or every spring kept (None, the default); the batch groups runs by it."""
-    return mapping.active if scenario.solver.separated_springs == "removed" else None
+    or every spring kept (None, the default), the pads lifted off in the mapping out of it
+    either way (``fastener_law = "clamped"``); the batch groups runs by it."""
+    if scenario.solver.separated_springs == "removed":
+        return mapping.active
+    if mapping.pad_compression_m is not None:
+        return np.where(np.isfinite(mapping.pad_compression_m), mapping.active, True)
+    return None
+
+
+# Assumption: a pad that may lift off in the dynamic run is one whose force the settlement
+# changes by more than 1 N, either way (the disturbed zone); a pad it leaves alone is pulled
+# by the train as on the unsettled line, 3.2 kN at most at 350 km/h, far inside its margin
+# to lift-off (the clamp force). Near a hanging slab's end a pad the settlement barely
+# unloads is pulled 17.5 kN by the train (docs/model.md "The fasteners' clamping limit"),
+# hence no margin on the change itself. Bounds the lift-offs' cost to the disturbed zone.
+LIFT_TOUCHED_N = 1.0
 
 
 def run_gaps(scenario: Scenario, line_model: LineModel, mapping: MappingResult
              ) -> GapContacts | None:
-    """The dynamic run's gap contacts: with ``separated_springs = "removed"`` every piece the
-    settled mapping left inactive, open by its opening there (None: none, or ``"kept"``)."""
+    """The dynamic run's gap contacts: every piece out of its state (:func:`run_active_set`),
+    open by its opening in the settled mapping, and (``fastener_law = "clamped"``) every
+    pad the settlement disturbs, as a lift-off (:class:`solver.contact.GapContacts`; None:
+    none)."""
     active = run_active_set(scenario, mapping)
     if active is None or mapping.opening_m is None:
         return None
     p = line_model.pieces
     rows, _, touches = contact_rows(line_model)
-    return gap_contacts(rows, p.k_N_m, p.x_m, ~active & touches, mapping.opening_m,
-                        c_Ns_m=p.c_Ns_m)
+    pieces, opening = ~active & touches, mapping.opening_m
+    lifting = np.zeros(p.n, dtype=bool)
+    if mapping.pad_compression_m is not None and mapping.pad_rest_m is not None:
+        change = np.where(line_model.pads, (mapping.pad_compression_m - mapping.pad_rest_m)
+                          * p.k_N_m, 0.0)
+        lifting = active & line_model.pads & (np.abs(change) > LIFT_TOUCHED_N)
+        opening = np.where(lifting, np.maximum(mapping.pad_compression_m, 0.0), opening)
+    sign = np.where(lifting, -1.0, 1.0)
+    return gap_contacts(sp.diags_array(sign) @ rows, sign * p.k_N_m, p.x_m, pieces | lifting,
+                        opening, c_Ns_m=sign * p.c_Ns_m)
 
 
 def prepare_run(scenario: Scenario) -> RunSetup:
@@ -445,10 +469,11 @@ def hanging_track_warning(scenario: Scenario, mapping: MappingResult) -> dict[st
 
 
 def fastener_clamp_warning(scenario: Scenario, mapping: MappingResult) -> dict[str, str] | None:
-    """``fastener_beyond_clamp`` when the settlement alone pulls a fastener harder than its
-    clamping force (``line.track.fastener_clamp_force_N``): the rail would lift off its pad
-    there, and the model's fasteners are linear. Static only: the passing train adds to it
-    (pier 6 at 1.94 mm, hanging: 11.7 kN static, 19.1 kN with the train; docs/model.md)."""
+    """``fastener_beyond_clamp`` when the settlement alone pulls a linear fastener harder than
+    its clamping force (``line.track.fastener_clamp_force_N``): the rail would lift off its
+    pad there (``solver.fastener_law = "clamped"`` follows it, and its pull stays below the
+    clamp force plus the clips' share). Static only: the passing train adds to it (pier 6
+    at 1.94 mm, hanging: 11.7 kN static, 19.1 kN with the train; docs/model.md)."""
     clamp = track_parameters(scenario.line.track).fastener_clamp_force_N
     force = mapping.fastener_force_N  # change from the undisturbed line, compression +
     if not np.any(np.isfinite(force)):
@@ -461,9 +486,10 @@ def fastener_clamp_warning(scenario: Scenario, mapping: MappingResult) -> dict[s
             "message": f"the settlement pulls the fastener at x = {mapping.rail_x_m[j]:.1f} m "
                        f"{tension / 1e3:.3g} kN in tension, beyond its clamping force of "
                        f"{clamp / 1e3:.3g} kN (line.track.fastener_clamp_force_N): the rail "
-                       "would lift off its pad there, which this model does not follow (its "
-                       "fasteners are linear), and the passing train pulls harder still "
-                       "(docs/model.md, Separated springs)"}
+                       "would lift off its pad there, which this run does not follow (its "
+                       "fasteners are linear; solver.fastener_law 'clamped' follows it), and "
+                       "the passing train pulls harder still (docs/model.md, The fasteners' "
+                       "clamping limit)"}
 
 
 def answer(scenario: Scenario, setup: RunSetup, result: DynamicResult, wall_s: float) -> dict:

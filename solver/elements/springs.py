@@ -28,8 +28,10 @@ from numpy.typing import NDArray
 
 from solver.errors import InvalidModelError
 
+# "fastener": the whole fastener (solver.fastener_law "linear") or its rail pad, compression
+# only ("clamped"), beside its clips ("fastener_clip")
 KIND_NAMES = ("fastener", "ca_mortar", "plate_girder", "plate_soil", "plate_bed", "bearing",
-              "boundary", "abutment_wall")
+              "boundary", "abutment_wall", "fastener_clip")
 N_GAUSS = 4  # exact for the Hermite x Hermite integrand of beam-on-beam layers up to degree 7
 
 

@@ -50,3 +50,19 @@ def simply_supported_beam(length_m: float, n_el: int, EI: float, mass_kg_m: floa
     x = np.linspace(0.0, length_m, n_el + 1)
     return beam_on_foundation(x, EI, mass_kg_m, end_springs_N_m=1e6 * 48 * EI / length_m**3,
                               midspan=True)
+
+
+def assert_fast_paths_match_reference(out: dict, spring_N_m: float) -> None:
+    """Gap contacts' runs ``out`` ("reference", "compiled", "numpy"): both fast engines within
+    1e-6 of the static wheel load of the refactorising reference (wheel forces, and gap
+    compressions times their spring), and within 1e-9 of each other."""
+    ref = out["reference"]
+    load = ref.static_wheel_load_N.max()
+    for name in ("compiled", "numpy"):
+        fast = out[name]
+        assert np.max(np.abs(fast.wheel_rail_force_N - ref.wheel_rail_force_N)) < 1e-6 * load
+        e_error = fast.history.gap_compression_m - ref.history.gap_compression_m
+        assert spring_N_m * np.max(np.abs(e_error)) < 1e-6 * load
+        assert fast.history.counters["gap_outside_max_m"] == 0.0
+    a, b = out["compiled"], out["numpy"]
+    assert np.max(np.abs(a.wheel_rail_force_N - b.wheel_rail_force_N)) < 1e-9 * load

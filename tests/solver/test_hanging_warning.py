@@ -83,3 +83,24 @@ def test_a_run_says_when_its_settlement_pulls_a_fastener_beyond_its_clamp(
         assert f"{tension / 1e3:.3g} kN in tension" in warning["message"]
         # over the hanging slab's end, or the first fastener on the next slab
         assert "x = 163.1 m" in warning["message"] or "x = 164.5 m" in warning["message"]
+
+
+def test_clamped_fasteners_follow_the_lift_off_instead_of_warning(line):
+    """At 10 mm the linear fastener at the slab's end is pulled 19.0 kN and warns; clamped,
+    its pad lifts off (by 12 um), the pull stays at the clamp force's 17.7 kN and the run
+    does not warn, and the track still hangs (the interlayer gap is no fastener's)."""
+    import numpy as np
+
+    from solver.simulate import fastener_clamp_warning
+
+    sc, _ = line
+    clamped = replace(sc, settlement=SettlementSpec(kind="pier", pier=6, amplitude_mm=10.0),
+                      solver=replace(sc.solver, fastener_law="clamped"))
+    model = build_line_model(clamped.line, clamped.solver)
+    mapping = solve_mapping(model, clamped.settlement)
+    assert fastener_clamp_warning(clamped, mapping) is None
+    assert 17.5e3 < -np.nanmin(mapping.fastener_force_N) < 18.0e3
+    assert 5e-6 < mapping.fastener_lift_max_m < 30e-6
+    assert mapping.fastener_lift_x_m == pytest.approx(164.5, abs=0.1)
+    assert hanging_track_warning(clamped, mapping) is not None
+    assert mapping.layer_opening_max_m == pytest.approx(7.67e-3, rel=0.01)

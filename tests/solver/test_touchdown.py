@@ -13,7 +13,12 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from beam_models import RAIL_EI_NM2, RAIL_MASS_KG_M, beam_on_foundation
+from beam_models import (
+    RAIL_EI_NM2,
+    RAIL_MASS_KG_M,
+    assert_fast_paths_match_reference,
+    beam_on_foundation,
+)
 
 from solver.contact import GapContacts, hertz_force
 from solver.integrate import Factor, integrate_batch
@@ -199,14 +204,8 @@ def test_closing_damped_gaps_through_the_fast_path_equal_the_reference(damped, r
     gaps, out = damped
     ref = out["reference"]
     load = ref.static_wheel_load_N.max()
-    for name in ("compiled", "numpy"):
-        fast = out[name]
-        assert np.max(np.abs(fast.wheel_rail_force_N - ref.wheel_rail_force_N)) < 1e-6 * load
-        e_error = fast.history.gap_compression_m - ref.history.gap_compression_m
-        assert GAP_K_N_M * np.max(np.abs(e_error)) < 1e-6 * load
-        assert fast.history.counters["gap_outside_max_m"] == 0.0
+    assert_fast_paths_match_reference(out, GAP_K_N_M)
     a, b = out["compiled"], out["numpy"]
-    assert np.max(np.abs(a.wheel_rail_force_N - b.wheel_rail_force_N)) < 1e-9 * load
     assert a.history.counters["newton_iterations"] == b.history.counters["newton_iterations"]
     # the dashpots act (the smallest wheel force 57.41 against 57.34 kN undamped), a
     # hundred times above the paths' agreement
