@@ -188,6 +188,13 @@ CATALOGUE: tuple[UncertainInput, ...] = (
         "docs/model.md, Separated springs)",
         choices=("kept", "removed")),
     UncertainInput(
+        "fastener_law", "solver.fastener_law", "linear", "linear", "clamped", "discrete", "-",
+        "a fastener pulled past its clamping force: linear (default, the seed's) or clamped, "
+        "the rail lifting off its pad onto the clips (WJ-8: 2 x 9 kN, clips 1.29e6 N/m; "
+        "pier 6 at 350 km/h moves by less than the search's 0.5 mm tolerance; docs/model.md, "
+        "The fasteners' clamping limit)",
+        choices=("linear", "clamped")),
+    UncertainInput(
         "irregularity_draw", "irregularity.seed", 0, _SEEDS[0], _SEEDS[1], "discrete", "-",
         "the random profile's draw (a 'psd' irregularity only); assumption: eight draws",
         choices=_SEEDS),

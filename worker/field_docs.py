@@ -90,6 +90,10 @@ FIELD_DOCS: dict[str, dict[str, Doc]] = {
                               "(bilateral, about the hanging shape; the seed's treatment) or "
                               "removed (each a compression-only gap contact: the track hangs "
                               "and touches down).", None, "kept"),
+        "fastener_law": ("Fasteners: linear (one spring, the seed's) or clamped (a rail pad "
+                         "in compression only under the clips' clamping force: pulled past "
+                         "line.track.fastener_clamp_force_N the rail lifts off its pad and the "
+                         "clips alone hold it).", None, "linear"),
         "fidelity": ("full: the discretisation above; preview: the same model on a coarser "
                      "grid (time step x6, soil element height x2, girder elements x2) for "
                      "what-if; on the seed's 19 examples its indices came within 2.4 % of "

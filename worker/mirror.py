@@ -32,8 +32,8 @@ WHEELS_PER_CAR = 4  # solver.vehicle
 # solver.materials.TRACK_DEFAULTS: the overridable names; the values meshing depends on
 TRACK_PARAMS: tuple[str, ...] = (
     "rail_E_Pa", "rail_I_m4", "rail_mass_kg_m", "fastener_stiffness_N_m", "fastener_damping_Ns_m",
-    "fastener_spacing_m", "fastener_clamp_force_N", "slab_E_Pa", "slab_I_m4", "slab_width_m",
-    "slab_thickness_m",
+    "fastener_spacing_m", "fastener_clamp_force_N", "fastener_clip_stiffness_N_m", "slab_E_Pa",
+    "slab_I_m4", "slab_width_m", "slab_thickness_m",
     "slab_density_kg_m3", "slab_length_m", "slab_joint_gap_m", "ca_mortar_stiffness_N_m2",
     "ca_mortar_damping_Ns_m2", "ca_mortar_bond_strength_Pa", "base_plate_E_Pa", "base_plate_I_m4",
     "base_plate_density_kg_m3",
@@ -51,8 +51,8 @@ TRACK_PARAMS: tuple[str, ...] = (
 # solver.materials._MUST_BE_POSITIVE: the parameters the solver refuses at zero
 TRACK_POSITIVE: tuple[str, ...] = (
     "rail_E_Pa", "rail_I_m4", "rail_mass_kg_m", "fastener_stiffness_N_m", "fastener_spacing_m",
-    "fastener_clamp_force_N", "slab_E_Pa", "slab_I_m4", "slab_length_m",
-    "ca_mortar_stiffness_N_m2", "base_plate_E_Pa",
+    "fastener_clamp_force_N", "fastener_clip_stiffness_N_m", "slab_E_Pa", "slab_I_m4",
+    "slab_length_m", "ca_mortar_stiffness_N_m2", "base_plate_E_Pa",
     "base_plate_I_m4", "slabs_per_base_plate_bridge", "slabs_per_base_plate_subgrade",
     "interlayer_stiffness_N_m2", "girder_E_Pa", "girder_I_m4", "girder_mass_kg_m",
     "bearing_stiffness_N_m", "soil_thickness_m", "soil_damping_f1_Hz", "soil_damping_f2_Hz",
@@ -66,6 +66,8 @@ TRACK_MESH_DEFAULTS: dict[str, float] = {
     "fastener_spacing_m": 0.63, "slab_length_m": 6.45, "slab_joint_gap_m": 0.05,
     "girder_gap_m": 0.1, "bearing_inset_m": 0.55, "slabs_per_base_plate_bridge": 1.0,
     "slabs_per_base_plate_subgrade": 4.0,
+    # and the two a submission compares (the clips are stiffer than the whole fastener?)
+    "fastener_stiffness_N_m": 3.7e8, "fastener_clip_stiffness_N_m": 2.0 * 9.0e3 / 0.014,
 }
 SOIL_LAYER_THICKNESS_M: tuple[float, ...] = (0.4, 2.7, 2.3, 0.4)  # solver.materials.SOIL_LAYERS
 EXTENSION_MIN_FASTENER_BAYS = 5  # solver.line.line_geometry: an extension carries 5 bays
@@ -112,7 +114,7 @@ UNCERTAIN_INPUTS: tuple[str, ...] = (
     "girder_modulus", "girder_damping_ratio",
     "bearing_stiffness", "primary_stiffness", "primary_damping", "secondary_stiffness",
     "secondary_damping", "abutment_interface", "wall_friction_coefficient",
-    "separated_springs", "irregularity_draw",
+    "separated_springs", "fastener_law", "irregularity_draw",
 )
 UNCERTAIN_NEEDS_PSD: tuple[str, ...] = ("irregularity_draw",)
 MAX_SENSITIVITY_SAMPLES = 1000  # solver.sensitivity.MAX_SAMPLES

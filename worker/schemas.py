@@ -314,6 +314,8 @@ class SolverIn(Strict):
     max_steps: int = Field(2_000_000, ge=1, le=20_000_000)  # resource guard
     # docs/model.md "Separated springs in the dynamic run": gap contacts by default
     separated_springs: Literal["kept", "removed"] = "kept"
+    # docs/model.md "The fasteners' clamping limit": the rail lifts off its pad ("clamped")
+    fastener_law: Literal["linear", "clamped"] = "linear"
     # solver.fidelity: "preview" coarsens the grid above for what-if (docs/model.md)
     fidelity: Literal["full", "preview"] = "full"
 
@@ -405,6 +407,15 @@ def check_scenario(s: ScenarioIn, at: str = "") -> None:
         found.append(bad(f"{at}solver.fidelity", "the preview keeps every interlayer spring; a "
                          "hanging track (separated_springs 'removed') needs the full time step "
                          "to resolve its touch-downs"))
+    if s.solver.fidelity == "preview" and s.solver.fastener_law == "clamped":
+        found.append(bad(f"{at}solver.fidelity", "the preview keeps the fasteners linear; a "
+                         "rail lifting off its pads (fastener_law 'clamped') needs the full "
+                         "time step to resolve its reseating"))
+    clip = track_value(s.line, "fastener_clip_stiffness_N_m")
+    if clip >= track_value(s.line, "fastener_stiffness_N_m"):
+        found.append(bad(f"{at}line.track.fastener_clip_stiffness_N_m",
+                         "must be below fastener_stiffness_N_m (the clips are part of the "
+                         "fastener, beside its pad)"))
     n_piers = s.line.bridge.spans + 1
     if s.settlement.pier is not None and s.settlement.pier > n_piers:
         found.append(bad(f"{at}settlement.pier",

@@ -209,6 +209,10 @@ class MappingSummary(Open):
         default=None, description="the widest interlayer gap the settlement opens, mm (the "
         "track hangs there)")
     layer_opening_x_m: float | None = Field(default=None, description="where it is, m")
+    fastener_lift_max_mm: float | None = Field(
+        default=None, description="solver.fastener_law 'clamped' only: the largest lift-off "
+        "of the rail from a fastener's pad, mm (the clips alone hold it there)")
+    fastener_lift_x_m: float | None = Field(default=None, description="where it is, m")
 
 
 class MappingResult(Open):

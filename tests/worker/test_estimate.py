@@ -210,7 +210,7 @@ def test_a_searchs_cases_and_runs_are_those_the_solver_plans():
 @pytest.mark.parametrize(("sensitivity", "expected"), [
     ({"parameters": ["fastener_damping", "girder_modulus", "irregularity_draw"]}, 6),
     ({"method": "sampled", "samples": 5, "parameters": ["soil_damping_ratio"]}, 5),
-    ({}, 2 * 20)])  # every input of the catalogue at both ends of its range
+    ({}, 2 * 21)])  # every input of the catalogue at both ends of its range
 def test_a_sensitivity_study_counts_each_variant_as_the_solver_plans_it(sensitivity, expected):
     from solver.threshold import plan_units
     from worker.estimate import search_cases
