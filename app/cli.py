@@ -231,7 +231,7 @@ def mapping_summary(result: dict[str, Any]) -> str:
         f"{_fmt(s.get('rail_up_max_mm'), ' mm')} up",
         f"fastener force change max: {_fmt(s.get('fastener_tension_max_N'), ' N')} tension, "
         f"{_fmt(s.get('fastener_compression_max_N'), ' N')} compression",
-        f"separated interlayer springs: {s.get('separated_springs')}",
+        f"separated springs (layers, lifted pads): {s.get('separated_springs')}",
     ])
 
 

@@ -329,6 +329,11 @@ def _fasteners(rail: BeamMesh, slab: BeamMesh, x_m: NDArray[np.float64],
         raise InvalidModelError(f"solver.fastener_law: unknown law {law!r}",
                                 field="solver.fastener_law")
     k_clip = track.fastener_clip_stiffness_N_m
+    if k_clip >= k:
+        raise InvalidModelError(
+            "line.track.fastener_clip_stiffness_N_m: must be below fastener_stiffness_N_m "
+            "under solver.fastener_law 'clamped' (the clips are part of the fastener, beside "
+            "its pad)", field="line.track.fastener_clip_stiffness_N_m")
     return [point_springs(rail, slab, x_m, k - k_clip, c, "fastener", compression_only=True),
             point_springs(rail, slab, x_m, k_clip, 0.0, "fastener_clip")]
 

@@ -35,7 +35,6 @@ from typing import Any
 import numpy as np
 
 from solver.assembly import build_line_model
-from solver.contact import GapContacts
 from solver.integrate import Factor, History, integrate_batch
 from solver.mapping import MappingResult, solve_mapping
 from solver.prefix import (
@@ -50,7 +49,6 @@ from solver.prefix import (
 from solver.safety import RunSignals
 from solver.scenario import Scenario, to_dict
 from solver.simulate import (
-    CoupledModel,
     RunSetup,
     answer,
     check_dynamics,
@@ -58,6 +56,7 @@ from solver.simulate import (
     dynamic_result,
     field_every,
     geometric_profile,
+    lifting_pads,
     plan_run,
     run_active_set,
     run_gaps,
@@ -101,27 +100,23 @@ def plan_groups(scenarios: list[Scenario]) -> list[BatchGroup]:
         train = build_train(resolve_vehicle(first.vehicle), first.train.cars)
         geometry, extension = plan_run(first, train)
         line_model = build_line_model(first.line, first.solver, extension_m=extension)
-        by_active: dict[bytes, list[tuple[int, MappingResult, GapContacts | None]]] = {}
+        by_active: dict[bytes, list[tuple[int, MappingResult]]] = {}
         for i in indices:
             mapping = solve_mapping(line_model, scenarios[i].settlement)
             active = run_active_set(scenarios[i], mapping)
-            gaps = run_gaps(scenarios[i], line_model, mapping)
-            # runs stepped together share their gap pieces too (the pads that may lift off
-            # differ with the amplitude while the active set does not)
-            key = (b"all" if active is None else active.tobytes()) + (
-                b"" if gaps is None else gaps.piece.tobytes() + np.sign(gaps.k_N_m).tobytes())
-            by_active.setdefault(key, []).append((i, mapping, gaps))
-        coupled: dict[bytes, CoupledModel] = {}  # one structure per active set
+            by_active.setdefault(b"all" if active is None else active.tobytes(), []).append(
+                (i, mapping))
         for members in by_active.values():
-            i0, mapping0, _ = members[0]
-            active0 = run_active_set(scenarios[i0], mapping0)
-            state = b"all" if active0 is None else active0.tobytes()
-            if state not in coupled:
-                coupled[state] = couple(line_model.structure(active0), train)
-            model = coupled[state]
+            i0, mapping0 = members[0]
+            model = couple(line_model.structure(run_active_set(scenarios[i0], mapping0)), train)
+            # runs stepped together share their gap pieces: the union of the pads that may
+            # lift off in any of them (the pads differ with the amplitude, the active set not)
+            lifting = np.logical_or.reduce([lifting_pads(scenarios[i], line_model, mp)
+                                            for i, mp in members])
             setups = tuple(RunSetup(model, scenario_profile(scenarios[i], model.structure, mp),
-                                    geometry, mp, gaps) for i, mp, gaps in members)
-            groups.append((members[0][0], BatchGroup(tuple(i for i, _, _ in members), setups)))
+                                    geometry, mp, run_gaps(scenarios[i], line_model, mp, lifting))
+                           for i, mp in members)
+            groups.append((members[0][0], BatchGroup(tuple(i for i, _ in members), setups)))
     return [g for _, g in sorted(groups, key=lambda item: item[0])]
 
 

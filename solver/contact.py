@@ -130,10 +130,13 @@ class GapContacts:
     (docs/model.md, "A closed gap's dashpot"); it applies ``-coeff_j P_j`` at its DOFs, as a
     wheel contact does. Sorted by position.
 
-    A pad that may lift off is the same law with spring and dashpot negative: its row is
-    the fastener's elongation, its opening the pad's compression at rest, so that pulled
-    past it the pad's spring and dashpot are taken off the fastener (``P = k max(e + (c/k)
-    de/dt, 0)`` for either sign; docs/model.md "The fasteners' clamping limit").
+    A pad that may lift off (``k``, ``c`` negative: the pad's, taken off the fastener) has
+    the fastener's elongation as its row and the pad's settled compression as its opening,
+    so ``e > 0`` is a lift-off; it carries the change from the linear pad to the pad in
+    compression only, ``max(P_lin, 0) - P_lin`` with ``P_lin = -(|k| e + |c| de/dt)``:
+    ``-max(|k| e + |c| de/dt, 0)`` while it was seated at the last level, and ``-(|k| max(e,
+    0) + |c| de/dt)`` while it was lifted there (reseating, the pad's spring alone, as a
+    closing gap's; docs/model.md "The fasteners' clamping limit").
 
     dofs, coeff : (q, w) global DOFs and weights of each row (padded with weight 0).
     k_N_m, x_m, opening_m : (q,) stiffness, position and opening (m) of each piece.
@@ -194,30 +197,32 @@ class GapContacts:
 
     def force(self, e_m: NDArray[np.float64], rate_m_s: NDArray[np.float64] | None = None,
               before_m: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-        """Contact force, N (compression positive, never tensile): ``k max(e, 0)`` at rest
-        (``rate_m_s`` None) and in the step a gap closes; ``max(k e + c de/dt, 0)`` for a
-        piece closed at the last level too (``before_m``, its compression there > 0; None:
-        where ``e > 0``)."""
+        """Contact force, N: ``k max(e, 0)`` at rest (``rate_m_s`` None). With the rate, a gap
+        (``k > 0``, never tensile): ``k max(e, 0)`` in the step it closes, ``max(k e + c
+        de/dt, 0)`` closed at the last level too (``before_m``, its compression there > 0;
+        None: where ``e > 0``); a lifting pad (``k < 0``): ``k max(e + (c/k) de/dt, 0)``
+        seated at the last level, ``k max(e, 0) + c de/dt`` lifted there (class doc)."""
         spring = self.k_N_m * np.maximum(e_m, 0.0)
         if rate_m_s is None or self.c_Ns_m is None:
             return spring
         held = (e_m if before_m is None else before_m) > 0.0
-        return np.where(held, self.k_N_m * np.maximum(e_m + self.c_Ns_m / self.k_N_m * rate_m_s,
-                                                      0.0), spring)
+        lift = self.k_N_m < 0.0
+        voigt = self.k_N_m * np.maximum(e_m + self.c_Ns_m / self.k_N_m * rate_m_s, 0.0)
+        return np.where(held != lift, voigt, spring + np.where(lift, self.c_Ns_m * rate_m_s, 0.0))
 
     def step_law(self, a1: float, opening_m: NDArray[np.float64], before_m: NDArray[np.float64],
-                 g_w2: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+                 g_w2: NDArray[np.float64]) -> StepLaw:
         """:func:`gap_step_law` of every piece."""
         return gap_step_law(self.k_N_m, self.damping, a1, opening_m, before_m, g_w2)
 
     @staticmethod
-    def law(e_m: NDArray[np.float64], offset_N: NDArray[np.float64], slope_N_m: NDArray[np.float64]
-            ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Force ``max(slope e + offset, 0)`` and its slope (see :meth:`step_law`); ``min(..,
-        0)`` for a lifting pad's negative slope."""
-        f = slope_N_m * e_m + offset_N
-        on = f * slope_N_m > 0.0
-        return np.where(on, f, 0.0), np.where(on, slope_N_m, 0.0)
+    def law(e_m: NDArray[np.float64], step: StepLaw) -> tuple[NDArray[np.float64],
+                                                              NDArray[np.float64]]:
+        """Force and its slope at compressions ``e`` under a step's law (:class:`StepLaw`)."""
+        f = step.slope_N_m * e_m + step.offset_N
+        on = f * step.slope_N_m > 0.0
+        return (np.where(on, f, 0.0) + step.lin_slope_N_m * e_m + step.lin_offset_N,
+                np.where(on, step.slope_N_m, 0.0) + step.lin_slope_N_m)
 
     def live(self, wheel_x_m: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         """(n_t,) first and one-past-last live piece at each level of wheels at (n_t, m)."""
@@ -226,20 +231,38 @@ class GapContacts:
         return lo.astype(np.int64), hi.astype(np.int64)
 
 
+@dataclass(frozen=True, slots=True)
+class StepLaw:
+    """A piece's force in a Newmark step as a function of its compression e: ``max(slope e +
+    offset, 0)`` (``min(.., 0)`` for a negative slope) plus ``lin_slope e + lin_offset``."""
+
+    slope_N_m: NDArray[np.float64]
+    offset_N: NDArray[np.float64]
+    lin_slope_N_m: NDArray[np.float64]
+    lin_offset_N: NDArray[np.float64]
+
+
 def gap_step_law(k_N_m: NDArray[np.float64], c_Ns_m: NDArray[np.float64], a1: float,
                  opening_m: NDArray[np.float64], before_m: NDArray[np.float64],
-                 g_w2: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Slope and offset of each piece's force ``max(slope e + offset, 0)`` in a Newmark step
-    (arrays broadcast over leading run axes).
+                 g_w2: NDArray[np.float64]) -> StepLaw:
+    """Each piece's force law in a Newmark step (arrays broadcast over leading run axes),
+    with the new level's rate ``de/dt = a1 (e + o) - g w2`` (``g_w2``: its row times
+    Newmark's ``a1 u + a4 v + a5 a`` of the last level).
 
-    A piece closed at the last level (``before_m`` > 0) carries spring and dashpot, with
-    the new level's rate ``de/dt = a1 (e + o) - g w2`` (``g_w2``: its row times Newmark's
-    ``a1 u + a4 v + a5 a`` of the last level); one that was open, its spring alone: a
-    dashpot's force ``c de/dt`` at zero compression would make the force jump where the
-    gap closes, and a step's Newton has no solution across a jump (docs/model.md).
+    A gap closed at the last level (``before_m`` > 0) carries spring and dashpot, ``max(k e
+    + c de/dt, 0)``; one that was open, its spring alone: a dashpot's force ``c de/dt`` at
+    zero compression would make the force jump where the gap closes, and a step's Newton
+    has no solution across a jump (docs/model.md). A lifting pad (``k < 0``) the other way
+    round: seated at the last level (``before_m`` <= 0), ``k max(e + (c/k) de/dt, 0)``;
+    lifted there, ``k max(e, 0) + c de/dt`` (its dashpot linear, its spring cut where it
+    reseats: the pad's spring alone in the step it reseats).
     """
-    c = np.where(before_m > 0.0, c_Ns_m, 0.0)
-    return k_N_m + a1 * c, c * (a1 * opening_m - g_w2)
+    lift = k_N_m < 0.0
+    held = before_m > 0.0
+    inside = np.where(held != lift, c_Ns_m, 0.0)  # the dashpot inside the max
+    outside = np.where(held & lift, c_Ns_m, 0.0)  # a lifted pad's, beside it
+    rate_offset = a1 * opening_m - g_w2
+    return StepLaw(k_N_m + a1 * inside, inside * rate_offset, a1 * outside, outside * rate_offset)
 
 
 def gap_contacts(G: sp.sparray, k_N_m: NDArray[np.float64], x_m: NDArray[np.float64],

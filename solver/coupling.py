@@ -17,6 +17,7 @@ from solver.contact import (
     GAP_LOOKAHEAD_STEPS,
     ContactPath,
     GapContacts,
+    StepLaw,
     gap_step_law,
     hertz_force,
     hertz_stiffness,
@@ -281,33 +282,32 @@ def check_gap_resolution(gapc: GapCoupler, e: NDArray[np.float64], t: float,
         f"solver.dt_s: too long for the touch-down of a separated piece (x = "
         f"{gapc.gaps.x_m[worst]:.2f} m, closed at t = {t:.4f} s, step {step}): it is "
         f"{gapc.ratio[worst]:.2f} times stiffer than the step resolves, at most "
-        f"{GAP_RESOLUTION_MAX}; shorten the step, or separated_springs = 'kept'",
+        f"{GAP_RESOLUTION_MAX}; shorten the step, or separated_springs = 'kept' (a lifting "
+        f"pad: fastener_law = 'linear')",
         field="solver.dt_s")
 
 
-def _mixed_law(x: NDArray, m: int, G: float, k: NDArray, b: NDArray
-               ) -> tuple[NDArray, NDArray]:
-    """Forces and their slopes of m Hertz contacts then the gap pieces, at compressions x;
-    a piece carries ``max(k x + b, 0)`` (k, b: its slope and offset in the step,
-    :meth:`solver.contact.GapContacts.step_law`)."""
+def _mixed_law(x: NDArray, m: int, G: float, law: StepLaw) -> tuple[NDArray, NDArray]:
+    """Forces and their slopes of m Hertz contacts then the gap pieces, at compressions x
+    (``law``: the pieces' in the step, :meth:`solver.contact.GapContacts.step_law`)."""
     P, D = np.empty_like(x), np.empty_like(x)
     P[:m], D[:m] = hertz_force(x[:m], G), hertz_stiffness(x[:m], G)
-    P[m:], D[m:] = GapContacts.law(x[m:], b, k)
+    P[m:], D[m:] = GapContacts.law(x[m:], law)
     return P, D
 
 
-def _solve_mixed(d0: NDArray, F: NDArray, G: float, k: NDArray, b: NDArray, x0: NDArray,
+def _solve_mixed(d0: NDArray, F: NDArray, G: float, law: StepLaw, x0: NDArray,
                  t: float, step: int) -> tuple[NDArray, int]:
     """Newton with backtracking on x + F P(x) = d0 for one run: m wheels, then gap pieces.
 
-    d0, x0 : (m + ql,); F : (m + ql, m + ql); k, b : (ql,) the pieces' slope and offset in
-    the step. Unknowns whose force has zero slope (an open gap, a wheel off the rail) have
-    a unit column in the Jacobian I + F diag(P'), so the step solves only the others' block
-    and gives theirs from it.
+    d0, x0 : (m + ql,); F : (m + ql, m + ql); law : the (ql,) pieces' in the step.
+    Unknowns whose force has zero slope (an open gap, a wheel off the rail) have a unit
+    column in the Jacobian I + F diag(P'), so the step solves only the others' block and
+    gives theirs from it.
     """
-    m = d0.size - k.size
+    m = d0.size - law.slope_N_m.size
     x = x0.copy()
-    P, D = _mixed_law(x, m, G, k, b)
+    P, D = _mixed_law(x, m, G, law)
     g = x + F @ P - d0
     norm = np.abs(g).max()
     for it in range(NEWTON_MAX_ITER + 1):
@@ -326,7 +326,7 @@ def _solve_mixed(d0: NDArray, F: NDArray, G: float, k: NDArray, b: NDArray, x0: 
         lam = 1.0
         while True:
             trial = x + lam * delta
-            P_t, D_t = _mixed_law(trial, m, G, k, b)
+            P_t, D_t = _mixed_law(trial, m, G, law)
             g_trial = trial + F @ P_t - d0
             norm_trial = np.abs(g_trial).max()
             if norm_trial < norm or lam < LINE_SEARCH_MIN:
@@ -355,19 +355,21 @@ def solve_with_gaps(gapc: GapCoupler, path: ContactPath, step: int, F_wheels: ND
     F = np.block([[F_wheels, W], [W.T, gapc.Fgg[np.ix_(live, live)]]])
     g = gapc.gaps
     R = d0.shape[0]
-    k = np.broadcast_to(g.k_N_m[live], (R, live.size))
-    b = np.zeros((R, live.size))
+    zero = np.zeros((R, live.size))
+    law = StepLaw(np.broadcast_to(g.k_N_m[live], (R, live.size)), zero, zero, zero)
     if before is not None and w2 is not None and np.any(g.damping[live]):
         g_w2 = np.einsum("jk,jkr->rj", g.coeff[live], w2[g.dofs[live]])
-        k, b = gap_step_law(g.k_N_m[live], g.damping[live], a1, opening[:, live],
-                            before[:, live], g_w2)
+        law = gap_step_law(g.k_N_m[live], g.damping[live], a1, opening[:, live],
+                           before[:, live], g_w2)
     d0_gap = np.einsum("jk,jkr->rj", g.coeff[live], u[g.dofs[live]]) - opening[:, live]
     dz, p_gap = np.empty_like(d0), np.empty((R, live.size))
     its = np.zeros(R, dtype=np.int64)
     for r in range(R):
-        x, its[r] = _solve_mixed(np.concatenate([d0[r], d0_gap[r]]), F, path.hertz_G, k[r],
-                                 b[r], np.concatenate([guess[r], guess_gap[r, live]]), t, at)
-        dz[r], p_gap[r] = x[:m], _mixed_law(x, m, path.hertz_G, k[r], b[r])[0][m:]
+        run = StepLaw(law.slope_N_m[r], law.offset_N[r], law.lin_slope_N_m[r],
+                      law.lin_offset_N[r])
+        x, its[r] = _solve_mixed(np.concatenate([d0[r], d0_gap[r]]), F, path.hertz_G, run,
+                                 np.concatenate([guess[r], guess_gap[r, live]]), t, at)
+        dz[r], p_gap[r] = x[:m], _mixed_law(x, m, path.hertz_G, run)[0][m:]
     return dz, p_gap, its
 
 

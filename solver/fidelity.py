@@ -96,8 +96,9 @@ def discretisation(solver) -> Discretisation:
             "touch-downs", field="solver.fidelity")
     if getattr(solver, "fastener_law", "linear") == "clamped":
         raise InvalidModelError(
-            "solver.fidelity: the preview keeps the fasteners linear; a rail lifting off its "
-            "pads (fastener_law 'clamped') needs the full time step to resolve its reseating",
+            "solver.fidelity: the preview does not run clamped fasteners: a rail lifting off "
+            "its pads (fastener_law 'clamped') needs the full time step to resolve its "
+            "reseating",
             field="solver.fidelity")
     c = PREVIEW
     return replace(full, fidelity="preview", dt_s=solver.dt_s * c.dt_factor,

@@ -366,11 +366,11 @@ def _gap_arrays(runs: list[RunInput], gapc: GapCoupler | None, u: NDArray, n_t: 
     """The gap contacts as :func:`solver.kernels.step_runs` takes them (q = 0 without):
     rows (dofs, coeff), stiffness, openings (R, q), window levels lo, hi (n_t,), columns of
     K_eff^-1 (q, n) with their support, Fgg, the last three levels' compressions (3, R, q),
-    the recording (n_rec, R, q), the counters (R, 4), (lookahead, floor) and the dashpots
+    the recording (n_rec, R, q), the counters (R, 5), (lookahead, floor) and the dashpots
     (q,)."""
     R = len(runs)
     par = np.array([GAP_LOOKAHEAD_STEPS, GAP_FLOOR_M])
-    stat = np.zeros((R, 4))
+    stat = np.zeros((R, 5))
     if gapc is None:
         index = np.zeros((0, 1), dtype=np.uint16 if u.shape[0] < 2**16 else np.int64)
         return (np.zeros((0, 1), dtype=np.int64), np.zeros((0, 1)), np.zeros(0),
@@ -467,12 +467,16 @@ def _integrate_compiled(runs: list[RunInput], factor: Factor, rec: BatchRecorder
 
 
 def _gap_counters(gapc: GapCoupler | None, stats: NDArray[np.float64]) -> dict[str, float]:
-    """Counters of the gap contacts of one run (stats: outside max, closed max, live max)."""
+    """Counters of the gap contacts of one run (stats: outside max, closed max, live max,
+    steps solved again, a seated pad's largest lift-off)."""
     if gapc is None:
         return {}
-    return {"gap_contacts": gapc.gaps.n, "gap_outside_max_m": float(stats[0]),
-            "gap_closed_max": int(stats[1]), "gap_rank_max": int(stats[2]),
-            "gap_resolved_steps": int(stats[3])}
+    out = {"gap_contacts": gapc.gaps.n, "gap_outside_max_m": float(stats[0]),
+           "gap_closed_max": int(stats[1]), "gap_rank_max": int(stats[2]),
+           "gap_resolved_steps": int(stats[3])}
+    if np.any(gapc.gaps.k_N_m < 0.0):  # solver.fastener_law "clamped"
+        out["pad_lift_max_m"] = float(stats[4])
+    return out
 
 
 def _integrate_numpy(runs: list[RunInput], factor: Factor, recs: list[BatchRecorder],
@@ -495,7 +499,7 @@ def _integrate_numpy(runs: list[RunInput], factor: Factor, recs: list[BatchRecor
         irregularity = np.stack([r.contacts.irregularity_m for r in runs])  # (R, n_t, m)
         dz_1 = dz_2 = dz  # compressions one and two steps back
         Z = np.zeros((n, path.n_contacts), order="F")
-    stats = np.zeros((R, 4))  # gap contacts: largest compression outside the live set,
+    stats = np.zeros((R, 5))  # gap contacts: largest compression outside the live set,
     # most closed at once, most live at once, steps solved again for a late closure
     if gapc is not None:
         opening = np.stack([r.gaps.opening_m for r in runs])  # (R, q)
@@ -559,6 +563,8 @@ def _integrate_numpy(runs: list[RunInput], factor: Factor, recs: list[BatchRecor
                 e_2, e_1, e = e_1, e, e_new
                 np.maximum(stats[:, 1], (e[:, live] > 0).sum(axis=1), out=stats[:, 1])
                 np.maximum(stats[:, 2], live.size, out=stats[:, 2])
+                lifting = gapc.gaps.k_N_m < 0.0  # a pad's lift-off: its elongation past it
+                np.maximum(stats[:, 4], e[:, lifting].max(axis=1, initial=0.0), out=stats[:, 4])
                 for rec in recs:
                     rec.store_gaps(step, e)
         if step % CHECK_EVERY == 0:

@@ -392,21 +392,22 @@ def _gauss_solve(J, b, x):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _gap_force(x, k, b):  # type: ignore[no-untyped-def]
-    """A piece's max(k x + b, 0) (k, b: its slope and offset in the step; b = 0 and k its
-    spring unless it was closed at the last level, solver.contact.gap_step_law); min(k x +
-    b, 0) for a lifting pad's negative slope (solver.contact.GapContacts)."""
+def _gap_force(x, k, b, c, d):  # type: ignore[no-untyped-def]
+    """A piece's max(k x + b, 0) + c x + d (solver.contact.StepLaw: k, b its slope and
+    offset in the step, b = 0 and k its spring unless its dashpot acts; min(k x + b, 0) for
+    a lifting pad's negative slope; c, d a lifted pad's dashpot, 0 otherwise)."""
     f = k * x + b
-    return f if f * k > 0.0 else 0.0
+    return (f if f * k > 0.0 else 0.0) + c * x + d
 
 
 @_jit
-def _mixed_residual(x, F, gm, kl, bl, m, d0, g, P):  # type: ignore[no-untyped-def]
-    """g = x + F P(x) - d0 (m Hertz contacts, then gap pieces of slope kl and offset bl);
-    max |g|."""
+def _mixed_residual(x, F, gm, kl, bl, cl, dl, m, d0, g, P):  # type: ignore[no-untyped-def]
+    """g = x + F P(x) - d0 (m Hertz contacts, then gap pieces of slope kl and offset bl,
+    and linear parts cl, dl: _gap_force); max |g|."""
     M = x.size
     for i in range(M):
-        P[i] = _hertz(x[i], gm) if i < m else _gap_force(x[i], kl[i - m], bl[i - m])
+        P[i] = _hertz(x[i], gm) if i < m else _gap_force(x[i], kl[i - m], bl[i - m],
+                                                          cl[i - m], dl[i - m])
     norm = 0.0
     for j in range(M):
         s = 0.0
@@ -419,7 +420,7 @@ def _mixed_residual(x, F, gm, kl, bl, m, d0, g, P):  # type: ignore[no-untyped-d
 
 
 @_jit
-def _newton_mixed(d0, F, gm, kfac, kl, bl, m, x, tol, max_iter, lam_min
+def _newton_mixed(d0, F, gm, kfac, kl, bl, cl, dl, m, x, tol, max_iter, lam_min
                   ):  # type: ignore[no-untyped-def]
     """Solve x + F P(x) = d0 (wheels then gap pieces) from the guess in ``x``, in place.
 
@@ -431,7 +432,7 @@ def _newton_mixed(d0, F, gm, kfac, kl, bl, m, x, tol, max_iter, lam_min
     g, gt, trial, delta, P, D = (np.empty(M), np.empty(M), np.empty(M), np.empty(M),
                                  np.empty(M), np.empty(M))
     on = np.empty(M, dtype=np.int64)
-    norm = _mixed_residual(x, F, gm, kl, bl, m, d0, g, P)
+    norm = _mixed_residual(x, F, gm, kl, bl, cl, dl, m, d0, g, P)
     for it in range(max_iter + 1):
         if norm <= tol:
             return it
@@ -440,7 +441,8 @@ def _newton_mixed(d0, F, gm, kfac, kl, bl, m, x, tol, max_iter, lam_min
             if i < m:
                 D[i] = np.sqrt(max(x[i], 0.0)) * kfac
             else:
-                D[i] = kl[i - m] if _gap_force(x[i], kl[i - m], bl[i - m]) != 0.0 else 0.0
+                f = kl[i - m] * x[i] + bl[i - m]
+                D[i] = (kl[i - m] if f * kl[i - m] > 0.0 else 0.0) + cl[i - m]
             if D[i] != 0.0:
                 on[k] = i
                 k += 1
@@ -465,7 +467,7 @@ def _newton_mixed(d0, F, gm, kfac, kl, bl, m, x, tol, max_iter, lam_min
         while True:
             for i in range(M):
                 trial[i] = x[i] + lam * delta[i]
-            norm_trial = _mixed_residual(trial, F, gm, kl, bl, m, d0, gt, P)
+            norm_trial = _mixed_residual(trial, F, gm, kl, bl, cl, dl, m, d0, gt, P)
             if norm_trial < norm or lam < lam_min:
                 break
             lam *= 0.5
@@ -480,7 +482,8 @@ def _newton_mixed(d0, F, gm, kfac, kl, bl, m, x, tol, max_iter, lam_min
 def _newton(d0, F, gm, kfac, dz, tol, max_iter, lam_min):  # type: ignore[no-untyped-def]
     """Solve dz + F P(dz) = d0 (wheels alone) from the guess in ``dz`` (in place);
     iterations, or -1 (singular Jacobian) / -2 (no convergence in ``max_iter``)."""
-    return _newton_mixed(d0, F, gm, kfac, np.empty(0), np.empty(0), dz.size, dz, tol, max_iter,
+    none = np.empty(0)
+    return _newton_mixed(d0, F, gm, kfac, none, none, none, none, dz.size, dz, tol, max_iter,
                          lam_min)
 
 
@@ -507,8 +510,8 @@ def _gap_live(step, gaps, live):  # type: ignore[no-untyped-def]
 @_jit
 def _gap_after(step, u, gaps, live, nl):  # type: ignore[no-untyped-def]
     """Every piece's compression of the new state: history, recording, counters."""
-    gdofs, gcoef, gopen, ehist, rec, stat = gaps[0], gaps[1], gaps[3], gaps[10], gaps[11], \
-        gaps[12]
+    gdofs, gcoef, gk, gopen, ehist, rec, stat = gaps[0], gaps[1], gaps[2], gaps[3], gaps[10], \
+        gaps[11], gaps[12]
     R, q = ehist.shape[1], ehist.shape[2]
     is_live = np.zeros(q, dtype=np.bool_)
     for a in range(nl):
@@ -526,6 +529,8 @@ def _gap_after(step, u, gaps, live, nl):  # type: ignore[no-untyped-def]
             ehist[0, r, j] = e
             if rec.shape[0]:
                 rec[step, r, j] = e
+            if gk[j] < 0.0 and e > stat[r, 4]:  # a pad lifted off (its elongation past it)
+                stat[r, 4] = e
             if is_live[j]:
                 closed += e > 0.0
             elif e > stat[r, 0]:
@@ -654,6 +659,8 @@ def step_runs(step, u, w1, w2, out, const, coeff, cdofs, irr, rows, buf, nz_idx,
     Fm, kl = _gap_block(step, Fs, coeff, cdofs, gk, grows, Fgg, live, nl)
     kr = np.empty(gk.size)  # each live piece's slope and offset in run r's step
     bl = np.empty(gk.size)
+    cr = np.empty(gk.size)  # and a lifted pad's dashpot beside them (StepLaw)
+    dl = np.empty(gk.size)
     xm = np.empty(m + gk.size)
     dm = np.empty(m + gk.size)
     gforce = np.empty(gk.size)
@@ -684,19 +691,26 @@ def step_runs(step, u, w1, w2, out, const, coeff, cdofs, irr, rows, buf, nz_idx,
                             s += gcoef[jg, k] * ur[gdofs[jg, k]]
                             h += gcoef[jg, k] * w2r[gdofs[jg, k]]
                         dm[m + a] = s - gopen[r, jg]
-                        kr[a], bl[a] = kl[a], 0.0
-                        if ehist[0, r, jg] > 0.0:  # closed at the last level: its dashpot,
-                            # de/dt = a1 (e + o) - g w2 of the new level (gap_step_law)
+                        kr[a], bl[a], cr[a], dl[a] = kl[a], 0.0, 0.0, 0.0
+                        held = ehist[0, r, jg] > 0.0  # closed (a pad: lifted) at the last level
+                        # its dashpot, de/dt = a1 (e + o) - g w2 of the new level
+                        # (gap_step_law): inside the max for a closed gap or a seated pad,
+                        # beside it for a lifted pad
+                        if held != (kl[a] < 0.0):
                             kr[a] += a1 * gc[jg]
                             bl[a] = gc[jg] * (a1 * gopen[r, jg] - h)
+                        elif held:
+                            cr[a] = a1 * gc[jg]
+                            dl[a] = gc[jg] * (a1 * gopen[r, jg] - h)
                         xm[m + a] = (3.0 * (ehist[0, r, jg] - ehist[1, r, jg])
                                      + ehist[2, r, jg])
-                    its = _newton_mixed(dm[:M], Fm, gm, kfac, kr[:nl], bl[:nl], m, xm[:M], tol,
+                    its = _newton_mixed(dm[:M], Fm, gm, kfac, kr[:nl], bl[:nl], cr[:nl], dl[:nl],
+                                        m, xm[:M], tol,
                                         max_iter, lam_min)
                     for i in range(m):
                         dz[i] = xm[i]
                     for a in range(nl):
-                        gforce[a] = _gap_force(xm[m + a], kr[a], bl[a])
+                        gforce[a] = _gap_force(xm[m + a], kr[a], bl[a], cr[a], dl[a])
                 else:
                     its = _newton(d0[r], Fs, gm, kfac, dz, tol, max_iter, lam_min)
                 if its < 0:

@@ -165,11 +165,6 @@ class TrackParameters:
             if getattr(self, name) > top:
                 raise InvalidModelError(f"line.track.{name}: at most {top:g}",
                                         field=f"line.track.{name}")
-        if self.fastener_clip_stiffness_N_m >= self.fastener_stiffness_N_m:
-            raise InvalidModelError(
-                "line.track.fastener_clip_stiffness_N_m: must be below fastener_stiffness_N_m "
-                "(the clips are part of the fastener, beside its pad)",
-                field="line.track.fastener_clip_stiffness_N_m")
 
 
 # Upper bounds (assumption): a modulus factor of 100 makes the subgrade's 60-400 MPa layers

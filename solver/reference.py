@@ -70,10 +70,11 @@ def _newton_step(K_eff: sp.csr_array, r: NDArray, u: NDArray, path: ContactPath,
     iteration; every gap piece takes part at every level (no window). u is the last
     level's state; a piece closed there carries max(k e + c de/dt, 0) with Newmark's rate
     of the new level, de/dt = g (a1 u' - w2) (w2 = a1 u + a4 v + a5 a of the last level),
-    one open there its spring alone (GapContacts.step_law)."""
+    one open there its spring alone; a lifting pad the other way round
+    (GapContacts.step_law)."""
     if gaps is not None:
         g_w2 = gaps.rate(w2) if w2 is not None else np.zeros(gaps.n)
-        slope, offset = gaps.step_law(a1, gaps.opening_m, gaps.compression(u), g_w2)
+        law = gaps.step_law(a1, gaps.opening_m, gaps.compression(u), g_w2)
     for it in range(1, NEWTON_MAX_ITER + 1):
         dz = path.compression(step, u)
         check_state(dz, t, step)
@@ -82,7 +83,7 @@ def _newton_step(K_eff: sp.csr_array, r: NDArray, u: NDArray, path: ContactPath,
         np.add.at(residual, path.dofs[step], path.coeff[step] * force[:, None])
         k_gap = None
         if gaps is not None:
-            p_gap, k_gap = gaps.law(gaps.compression(u), offset, slope)
+            p_gap, k_gap = gaps.law(gaps.compression(u), law)
             np.add.at(residual, gaps.dofs, gaps.coeff * p_gap[:, None])
         J = _coupled_matrix(K_eff, path, step, hertz_stiffness(dz, path.hertz_G), gaps, k_gap)
         du = _factor_solve(J, -residual)

@@ -382,31 +382,47 @@ def run_active_set(scenario: Scenario, mapping: MappingResult) -> NDArray[np.boo
 
 
 # Assumption: a pad that may lift off in the dynamic run is one whose force the settlement
-# changes by more than 1 N, either way (the disturbed zone); a pad it leaves alone is pulled
-# by the train as on the unsettled line, 3.2 kN at most at 350 km/h, far inside its margin
-# to lift-off (the clamp force). Near a hanging slab's end a pad the settlement barely
-# unloads is pulled 17.5 kN by the train (docs/model.md "The fasteners' clamping limit"),
-# hence no margin on the change itself. Bounds the lift-offs' cost to the disturbed zone.
+# changes by more than 1 N, either way (the disturbed zone), or one pressed by less than
+# 10 kN in the settled state (a low clamp force); any other is pulled by the train as on
+# the unsettled line, 3.2 kN at most at 350 km/h, a third of that margin. Near a hanging
+# slab's end a pad the settlement barely unloads is pulled 17.5 kN by the train
+# (docs/model.md "The fasteners' clamping limit"), hence no margin on the change itself.
+# Bounds the lift-offs' cost to the disturbed zone at the default clamp force.
 LIFT_TOUCHED_N = 1.0
+LIFT_MARGIN_N = 10.0e3
 
 
-def run_gaps(scenario: Scenario, line_model: LineModel, mapping: MappingResult
-             ) -> GapContacts | None:
+def lifting_pads(scenario: Scenario, line_model: LineModel, mapping: MappingResult
+                 ) -> NDArray[np.bool_]:
+    """(n_pieces,) the seated pads that may lift off in the run (``fastener_law =
+    "clamped"``; see LIFT_TOUCHED_N): none for linear fasteners."""
+    p = line_model.pieces
+    active = run_active_set(scenario, mapping)
+    if active is None or mapping.pad_compression_m is None or mapping.pad_rest_m is None:
+        return np.zeros(p.n, dtype=bool)
+    pressed = np.where(line_model.pads, mapping.pad_compression_m * p.k_N_m, np.inf)
+    change = np.where(line_model.pads, pressed - mapping.pad_rest_m * p.k_N_m, 0.0)
+    return active & line_model.pads & ((np.abs(change) > LIFT_TOUCHED_N)
+                                       | (pressed < LIFT_MARGIN_N))
+
+
+def run_gaps(scenario: Scenario, line_model: LineModel, mapping: MappingResult,
+             lifting: NDArray[np.bool_] | None = None) -> GapContacts | None:
     """The dynamic run's gap contacts: every piece out of its state (:func:`run_active_set`),
     open by its opening in the settled mapping, and (``fastener_law = "clamped"``) every
     pad the settlement disturbs, as a lift-off (:class:`solver.contact.GapContacts`; None:
-    none)."""
+    none). ``lifting``: those pads, if given (a batch takes the union of its runs': the law
+    is exact for any seated pad, each run with its own pads' compressions)."""
     active = run_active_set(scenario, mapping)
     if active is None or mapping.opening_m is None:
         return None
     p = line_model.pieces
     rows, _, touches = contact_rows(line_model)
     pieces, opening = ~active & touches, mapping.opening_m
-    lifting = np.zeros(p.n, dtype=bool)
-    if mapping.pad_compression_m is not None and mapping.pad_rest_m is not None:
-        change = np.where(line_model.pads, (mapping.pad_compression_m - mapping.pad_rest_m)
-                          * p.k_N_m, 0.0)
-        lifting = active & line_model.pads & (np.abs(change) > LIFT_TOUCHED_N)
+    if lifting is None:
+        lifting = lifting_pads(scenario, line_model, mapping)
+    lifting = lifting & active & line_model.pads
+    if lifting.any():
         opening = np.where(lifting, np.maximum(mapping.pad_compression_m, 0.0), opening)
     sign = np.where(lifting, -1.0, 1.0)
     return gap_contacts(sp.diags_array(sign) @ rows, sign * p.k_N_m, p.x_m, pieces | lifting,
@@ -474,6 +490,8 @@ def fastener_clamp_warning(scenario: Scenario, mapping: MappingResult) -> dict[s
     pad there (``solver.fastener_law = "clamped"`` follows it, and its pull stays below the
     clamp force plus the clips' share). Static only: the passing train adds to it (pier 6
     at 1.94 mm, hanging: 11.7 kN static, 19.1 kN with the train; docs/model.md)."""
+    if scenario.solver.fastener_law == "clamped":
+        return None  # the run follows the lift-off (its size: the mapping's summary)
     clamp = track_parameters(scenario.line.track).fastener_clamp_force_N
     force = mapping.fastener_force_N  # change from the undisturbed line, compression +
     if not np.any(np.isfinite(force)):
@@ -530,8 +548,9 @@ def answer(scenario: Scenario, setup: RunSetup, result: DynamicResult, wall_s: f
                       "factorization": counters.get("factorization", ""),
                       "structure": dict(structure.info),
                       "discretisation": grid.to_json()}
+    # pad_lift_max_m: the largest lift-off of a pad seated in the settled state (clamped)
     gaps = {k: counters[k] for k in ("gap_contacts", "gap_rank_max", "gap_closed_max",
-                                     "gap_outside_max_m", "gap_resolved_steps")
+                                     "gap_outside_max_m", "gap_resolved_steps", "pad_lift_max_m")
             if k in counters}
     if gaps:  # the touch-down of separated pieces (docs/model.md)
         doc["meta"]["gap_contacts"] = gaps

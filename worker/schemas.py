@@ -408,14 +408,15 @@ def check_scenario(s: ScenarioIn, at: str = "") -> None:
                          "hanging track (separated_springs 'removed') needs the full time step "
                          "to resolve its touch-downs"))
     if s.solver.fidelity == "preview" and s.solver.fastener_law == "clamped":
-        found.append(bad(f"{at}solver.fidelity", "the preview keeps the fasteners linear; a "
-                         "rail lifting off its pads (fastener_law 'clamped') needs the full "
+        found.append(bad(f"{at}solver.fidelity", "the preview does not run clamped fasteners: "
+                         "a rail lifting off its pads (fastener_law 'clamped') needs the full "
                          "time step to resolve its reseating"))
     clip = track_value(s.line, "fastener_clip_stiffness_N_m")
-    if clip >= track_value(s.line, "fastener_stiffness_N_m"):
+    if s.solver.fastener_law == "clamped" and clip >= track_value(s.line,
+                                                                   "fastener_stiffness_N_m"):
         found.append(bad(f"{at}line.track.fastener_clip_stiffness_N_m",
-                         "must be below fastener_stiffness_N_m (the clips are part of the "
-                         "fastener, beside its pad)"))
+                         "must be below fastener_stiffness_N_m under solver.fastener_law "
+                         "'clamped' (the clips are part of the fastener, beside its pad)"))
     n_piers = s.line.bridge.spans + 1
     if s.settlement.pier is not None and s.settlement.pier > n_piers:
         found.append(bad(f"{at}settlement.pier",

@@ -164,42 +164,71 @@ def test_pads_lift_ahead_of_the_bogie_and_reseat_under_it(lifting):
 def test_lifting_pads_through_the_fast_path_equal_the_reference(lifting):
     gaps, out, _ = lifting
     assert_fast_paths_match_reference(out, float(np.abs(gaps.k_N_m[0])))
+    # both engines report the largest lift-off of the run (after the start), the reference's
+    e = out["reference"].history.gap_compression_m[1:]
+    for name in ("compiled", "numpy"):
+        assert out[name].history.counters["pad_lift_max_m"] == pytest.approx(e.max(), rel=1e-6)
     assert all(out[name].history.counters["factorizations"] == 1 for name in ("compiled", "numpy"))
 
 
-def test_a_lifting_pad_law_takes_off_spring_and_dashpot_never_adds():
-    g = GapContacts(np.zeros((1, 1), dtype=np.int64), np.ones((1, 1)), np.array([-2.0e6]),
+def test_a_lifting_pad_carries_the_pad_in_compression_only_less_the_linear_pad():
+    """The lift-off contact's force P makes the fastener's pad the physical one: the linear
+    pad (in the structure) less P is the pad in compression only, P_lin - P = P_pad, with
+    compression d = -e of the pad and its rate d' = -de/dt. Seated at the last level the pad
+    is Kelvin-Voigt with the tension cut, max(k d + c d', 0); lifted there, its spring alone
+    where it reseats, k max(d, 0) (no dashpot across the jump, as a closing gap). A step's
+    law (rate a1 (e + o) - g w2) gives the same force as the law in the rate."""
+    k, c = 2.0e6, 1.0e3
+    g = GapContacts(np.zeros((1, 1), dtype=np.int64), np.ones((1, 1)), np.array([-k]),
                     np.zeros(1), np.array([1e-5]), np.zeros(1, dtype=np.int64),
-                    c_Ns_m=np.array([-1.0e3]))
-    e, rate = np.array([2e-5]), np.array([0.01])
-    assert g.force(e, rate) == pytest.approx(-(2e6 * 2e-5 + 1e3 * 0.01))
-    assert g.force(e, np.array([-0.1])) == 0.0  # spring and dashpot would press: the pad holds
-    assert g.force(np.array([-1e-5])) == 0.0
+                    c_Ns_m=np.array([-c]))
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        e, rate, before = rng.normal(0, 2e-5), rng.normal(0, 0.02), rng.normal(0, 2e-5)
+        d, dd = -e, -rate
+        pad = max(k * d + c * dd, 0.0) if before <= 0.0 else k * max(d, 0.0)
+        linear = k * d + c * dd
+        force = float(g.force(np.array([e]), np.array([rate]), np.array([before]))[0])
+        assert force == pytest.approx(linear - pad, rel=1e-12, abs=1e-9)
+        assert pad >= 0.0 and (before <= 0.0 or d > 0.0 or pad == 0.0)
+        # the step's law at this e, with the rate a1 (e + o) - g w2 (a1 = 2e4, o = 1e-5)
+        a1, o = 2.0e4, 1e-5
+        g_w2 = a1 * (e + o) - rate
+        law = g.step_law(a1, np.array([o]), np.array([before]), np.array([g_w2]))
+        p_law, slope = g.law(np.array([e]), law)
+        assert float(p_law[0]) == pytest.approx(force, rel=1e-9, abs=1e-6)
+        # its slope is the force's derivative in e along the step (finite difference)
+        h = 1e-9
+        p_h = float(g.law(np.array([e + h]), law)[0][0])
+        assert (p_h - float(p_law[0])) / h == pytest.approx(float(slope[0]), rel=1e-4, abs=1.0)
+    assert g.force(np.array([-1e-5])) == 0.0  # at rest, seated: nothing taken off
     with pytest.raises(InvalidModelError):  # a dashpot of the other sign
         GapContacts(g.dofs, g.coeff, g.k_N_m, g.x_m, g.opening_m, g.piece,
                     c_Ns_m=np.array([1.0e3]))
 
 
-def test_clamped_runs_are_batched_only_with_runs_of_the_same_lifting_pads():
+def test_clamped_runs_of_one_active_set_step_together_on_the_union_of_their_pads():
     """At 2 and 3 mm (kept) no pad lifts in the mapping, so the runs' active sets are equal,
-    but the pads the settlement disturbs, which may lift under the train, differ (55, 57):
-    the two runs are stepped apart on one structure; two runs at 2 mm together."""
+    but the pads the settlement disturbs differ (55 and 57 alone): stepped together, each
+    run carries the union of them, open by its own pads' settled compressions."""
     from solver.batch import plan_groups
+    from solver.simulate import prepare_run
 
     def scenario(mm: float):
         return scenario_from_dict({"settlement": {"kind": "pier", "pier": 6, "amplitude_mm": mm},
                                    "solver": {"fastener_law": "clamped"}})
 
-    groups = plan_groups([scenario(2.0), scenario(3.0), scenario(2.0)])
-    assert sorted(g.indices for g in groups) == [(0, 2), (1,)]
-    by = {g.indices: g for g in groups}
-    a, b = by[(0, 2)].setups[0], by[(1,)].setups[0]
-    assert a.model is b.model  # one factorised structure for the active set
-    assert a.gaps is not None and b.gaps is not None and not a.gaps.same_geometry(b.gaps)
-    assert (a.gaps.n, b.gaps.n) == (55, 57) and np.all(a.gaps.k_N_m < 0)
+    alone = [prepare_run(scenario(mm)).gaps for mm in (2.0, 3.0)]
+    assert [g.n for g in alone] == [55, 57]
+    (group,) = plan_groups([scenario(2.0), scenario(3.0)])
+    a, b = group.setups
+    assert a.gaps.same_geometry(b.gaps) and np.all(a.gaps.k_N_m < 0)
+    union = np.union1d(alone[0].piece, alone[1].piece)
+    np.testing.assert_array_equal(np.sort(a.gaps.piece), union)
+    for s in (a, b):
+        np.testing.assert_allclose(s.gaps.opening_m, s.mapping.pad_compression_m[s.gaps.piece])
     # the disturbed zone: every pad whose force the settlement changes by more than 1 N
-    x = a.gaps.x_m
-    assert 120.0 < x.min() < 135.0 and 185.0 < x.max() < 195.0
+    assert 120.0 < a.gaps.x_m.min() < 135.0 and 185.0 < a.gaps.x_m.max() < 195.0
 
 
 def test_the_solver_refuses_a_preview_of_clamped_fasteners():
@@ -210,3 +239,29 @@ def test_the_solver_refuses_a_preview_of_clamped_fasteners():
         discretisation(SolverSpec(fidelity="preview", fastener_law="clamped"))
     assert err.value.field == "solver.fidelity"
     assert discretisation(SolverSpec(fidelity="preview")).fidelity == "preview"
+
+
+def test_a_clamped_run_s_lift_off_contacts_are_its_pads_on_their_elongation():
+    """The run's lift-off contacts: each a pad's row negated (its elongation), open by the
+    pad's settled compression, the pad's spring and dashpot negative; at a low clamp force
+    (0.5 kN) every pad pressed by less than LIFT_MARGIN_N is one, settled or not."""
+    from solver.simulate import LIFT_MARGIN_N, prepare_run
+
+    setup = prepare_run(scenario_from_dict({
+        "settlement": {"kind": "pier", "pier": 6, "amplitude_mm": 2.0},
+        "solver": {"fastener_law": "clamped"}}))
+    gaps, mapping = setup.gaps, setup.mapping
+    assert gaps is not None and np.all(gaps.k_N_m < 0) and np.all(gaps.damping < 0)
+    pads = np.flatnonzero(np.isfinite(mapping.pad_compression_m))
+    assert np.all(np.isin(gaps.piece, pads))
+    np.testing.assert_allclose(gaps.opening_m, mapping.pad_compression_m[gaps.piece], rtol=1e-12)
+    assert np.all(gaps.compression(np.zeros(setup.model.structure.K.shape[0])) < 0)  # seated
+    # the row: rail up less slab up (a pad's compression row is rail down less slab down)
+    rail = setup.model.structure.rail.dofs[:, 0]
+    j = int(np.argmin(np.abs(gaps.x_m - 163.1)))
+    on_rail = np.isin(gaps.dofs[j], rail) & (gaps.coeff[j] != 0)
+    assert on_rail.sum() == 1 and gaps.coeff[j][on_rail][0] == pytest.approx(-1.0)
+    low = prepare_run(scenario_from_dict({"solver": {"fastener_law": "clamped"},
+                                          "line": {"track": {"fastener_clamp_force_N": 500.0}}}))
+    pressed = low.mapping.pad_compression_m[pads] * -low.gaps.k_N_m.max()
+    assert low.gaps.n >= np.sum(pressed < LIFT_MARGIN_N) > 400

@@ -312,10 +312,12 @@ def test_the_gap_law_is_kelvin_voigt_with_the_tension_cut():
     np.testing.assert_allclose(g.force(e, rate, before), [48.0, 3.0, 1.0, 0.0, 2.0])
     np.testing.assert_allclose(g.force(e), [0.0, 2.0, 2.0, 2.0, 2.0])  # at rest: the spring
     # in a step (a1 = 4): closed before, slope k + a1 c, offset c (a1 o - g w2); else k, 0
-    slope, offset = g.step_law(4.0, np.full(5, 0.5), before, np.full(5, 1.0))
-    np.testing.assert_allclose(slope, [42.0, 42.0, 42.0, 42.0, 2.0])
-    np.testing.assert_allclose(offset, [10.0, 10.0, 10.0, 10.0, 0.0])
-    P, D = g.law(np.array([-0.5, 0.1, -0.2, 1.0, -1.0]), offset, slope)
+    law = g.step_law(4.0, np.full(5, 0.5), before, np.full(5, 1.0))
+    np.testing.assert_allclose(law.slope_N_m, [42.0, 42.0, 42.0, 42.0, 2.0])
+    np.testing.assert_allclose(law.offset_N, [10.0, 10.0, 10.0, 10.0, 0.0])
+    np.testing.assert_array_equal(law.lin_slope_N_m, 0.0)  # a gap's dashpot: inside the max
+    np.testing.assert_array_equal(law.lin_offset_N, 0.0)
+    P, D = g.law(np.array([-0.5, 0.1, -0.2, 1.0, -1.0]), law)
     np.testing.assert_allclose(P, [0.0, 14.2, 1.6, 52.0, 0.0])
     np.testing.assert_allclose(D, [0.0, 42.0, 42.0, 42.0, 0.0])
     with pytest.raises(Exception, match="dashpots"):

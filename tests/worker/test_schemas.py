@@ -89,13 +89,16 @@ def test_a_preview_of_a_hanging_track_is_refused_naming_the_fidelity():
 
 def test_a_preview_of_clamped_fasteners_and_clips_stiffer_than_the_fastener_are_refused():
     errors = _errors({"solver": {"fidelity": "preview", "fastener_law": "clamped"}})
-    assert "fastener_law 'clamped'" in errors["solver.fidelity"]
+    assert "does not run clamped fasteners" in errors["solver.fidelity"]
     ScenarioIn.model_validate({"solver": {"fastener_law": "clamped"}})
-    errors = _errors({"line": {"track": {"fastener_stiffness_N_m": 1e6}}})
+    clamped = {"solver": {"fastener_law": "clamped"}}
+    errors = _errors({**clamped, "line": {"track": {"fastener_stiffness_N_m": 1e6}}})
     assert "below fastener_stiffness_N_m" in errors["line.track.fastener_clip_stiffness_N_m"]
-    errors = _errors({"line": {"track": {"fastener_clip_stiffness_N_m": 4e8}}})
+    errors = _errors({**clamped, "line": {"track": {"fastener_clip_stiffness_N_m": 4e8}}})
     assert "below fastener_stiffness_N_m" in errors["line.track.fastener_clip_stiffness_N_m"]
-    ScenarioIn.model_validate({"line": {"track": {"fastener_clip_stiffness_N_m": 3e8}}})
+    ScenarioIn.model_validate({**clamped, "line": {"track": {"fastener_clip_stiffness_N_m": 3e8}}})
+    # linear fasteners have no clips: any fastener stiffness
+    ScenarioIn.model_validate({"line": {"track": {"fastener_stiffness_N_m": 1e6}}})
     with pytest.raises(ValidationError):
         ScenarioIn.model_validate({"solver": {"fastener_law": "bilinear"}})
 

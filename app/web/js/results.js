@@ -284,7 +284,7 @@ function profilePlots(parent, prof, prefix, marks) {
     const series = defo.map((k) => ({ x, y: prof[k], name: labelOf(k) }));
     if (Array.isArray(prof.separated)) {
       const xs = x.filter((_, i) => prof.separated[i]);
-      if (xs.length) series.push({ x: xs, y: xs.map(() => 0), name: "separated interlayer", mode: "markers",
+      if (xs.length) series.push({ x: xs, y: xs.map(() => 0), name: "separated spring", mode: "markers",
         symbol: "line-ns-open", color: "#b3261e", size: 9 });
     }
     linePlot(plotBox(parent, `${prefix}-deformation`, "Settlement-induced deformation along the line (down +)", true),
