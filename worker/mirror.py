@@ -117,5 +117,8 @@ UNCERTAIN_INPUTS: tuple[str, ...] = (
     "separated_springs", "fastener_law", "irregularity_draw",
 )
 UNCERTAIN_NEEDS_PSD: tuple[str, ...] = ("irregularity_draw",)
+# the low end of the fastener stiffness a sensitivity study may take (catalogue
+# "fastener_stiffness"): clamped fasteners need their clips below it
+UNCERTAIN_FASTENER_STIFFNESS_LOW_N_M = 3.0e7
 MAX_SENSITIVITY_SAMPLES = 1000  # solver.sensitivity.MAX_SAMPLES
 MIN_SURVEYS = 4  # solver.monitoring.MIN_SURVEYS: surveys a monitored point needs at least

@@ -550,6 +550,18 @@ class ThresholdSearchIn(Strict):
         for i, speed in enumerate(self.speeds_kmh):
             check_run(self.base, speed, limits, "base.",
                       f" (at speeds_kmh[{i}] = {speed:g} km/h)", errors=found)
+        if self.sensitivity is not None:
+            varied = self.sensitivity.varied(self.base.irregularity.kind == "psd")
+            clamped = self.base.solver.fastener_law == "clamped" or "fastener_law" in varied
+            stiffness = track_value(self.base.line, "fastener_stiffness_N_m")
+            if "fastener_stiffness" in varied:
+                stiffness = min(stiffness, mirror.UNCERTAIN_FASTENER_STIFFNESS_LOW_N_M)
+            clip = track_value(self.base.line, "fastener_clip_stiffness_N_m")
+            if clamped and clip >= stiffness:
+                found.append(bad("base.line.track.fastener_clip_stiffness_N_m",
+                                 f"must be below {stiffness:g} N/m, the lowest fastener "
+                                 "stiffness the sensitivity study runs with clamped fasteners "
+                                 "(the clips are part of the fastener, beside its pad)"))
         if self.sensitivity is not None and self.base.irregularity.kind != "psd":
             for i, name in enumerate(self.sensitivity.parameters or []):
                 if name in mirror.UNCERTAIN_NEEDS_PSD:

@@ -79,6 +79,8 @@ def test_the_uncertain_inputs_are_the_solvers():
     assert mirror.UNCERTAIN_NEEDS_PSD == tuple(
         u.name for u in uncertain.CATALOGUE if not uncertain.applies(u, Scenario()))
     assert mirror.MAX_SENSITIVITY_SAMPLES == sensitivity.MAX_SAMPLES
+    assert mirror.UNCERTAIN_FASTENER_STIFFNESS_LOW_N_M == uncertain.BY_NAME[
+        "fastener_stiffness"].low
 
 
 def test_the_survey_minimum_is_the_solvers():

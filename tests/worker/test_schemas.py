@@ -103,6 +103,30 @@ def test_a_preview_of_clamped_fasteners_and_clips_stiffer_than_the_fastener_are_
         ScenarioIn.model_validate({"solver": {"fastener_law": "bilinear"}})
 
 
+def test_a_sensitivity_study_that_would_run_clips_stiffer_than_its_fasteners_is_refused():
+    """Clips of 5e7 N/m are below the base's 3.7e8 fastener but above the study's low
+    fastener stiffness (3e7): refused when that variant runs clamped fasteners (a clamped
+    base, or the fastener_law variant), accepted with linear fasteners only."""
+    from worker.schemas import ThresholdSearchIn
+
+    def search(solver: dict, parameters: list[str] | None) -> dict:
+        return {"base": {"solver": solver,
+                         "line": {"track": {"fastener_clip_stiffness_N_m": 5e7}}},
+                "speeds_kmh": [350], "transition_lengths_m": [20],
+                "settlements": [{"kind": "pier", "pier": 6}],
+                "sensitivity": {"parameters": parameters}}
+
+    field = "base.line.track.fastener_clip_stiffness_N_m"
+    for solver, parameters in (({"fastener_law": "clamped"}, ["fastener_stiffness"]),
+                               ({}, ["fastener_stiffness", "fastener_law"]), ({}, None)):
+        with pytest.raises(ValidationError) as err:
+            ThresholdSearchIn.model_validate(search(solver, parameters))
+        found = {(e.get("ctx") or {}).get("field"): e["msg"] for e in err.value.errors()}
+        assert "lowest fastener stiffness" in found[field]
+    ThresholdSearchIn.model_validate(search({}, ["fastener_stiffness"]))
+    ThresholdSearchIn.model_validate(search({"fastener_law": "clamped"}, ["fastener_damping"]))
+
+
 def test_a_preview_s_transform_a_preview_threshold_or_monitoring_is_refused():
     errors = _errors({"solver": {"fidelity": "preview"}, "outputs": {"s_transform": True}})
     assert "full time step" in errors["outputs.s_transform"]
