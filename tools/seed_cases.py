@@ -112,6 +112,13 @@ SEARCHES: dict[str, dict[str, Any]] = {
         "speeds_kmh": [350], "transition_lengths_m": [20],
         "settlements": [{"kind": "pier", "pier": 6}], "tolerance_mm": 0.5, "max_amplitude_mm": 80,
     },
+    # pier 6 with clamped fasteners, the rail lifting off its pads (docs/model.md "The
+    # fasteners' clamping limit": bound 40 mm, against the same without its base)
+    "threshold_search_pier6_350kmh_clamped": {
+        "base": {"solver": {"fastener_law": "clamped"}},
+        "speeds_kmh": [350], "transition_lengths_m": [20],
+        "settlements": [{"kind": "pier", "pier": 6}], "tolerance_mm": 0.5, "max_amplitude_mm": 40,
+    },
     # that row's sensitivity (docs/model.md): a tornado over every input that applies
     "threshold_search_sensitivity_pier6_350kmh_tornado": {
         "speeds_kmh": [350], "transition_lengths_m": [20],
