@@ -505,6 +505,7 @@ def _integrate_numpy(runs: list[RunInput], factor: Factor, recs: list[BatchRecor
         opening = np.stack([r.gaps.opening_m for r in runs])  # (R, q)
         e = gapc.compressions(u, opening)
         e_1 = e_2 = e
+        lifting = gapc.gaps.k_N_m < 0.0  # the pads (a lift-off: their elongation past it)
         for rec in recs:
             rec.store_gaps(0, e)
     forces = [r.forces for r in runs]
@@ -563,7 +564,6 @@ def _integrate_numpy(runs: list[RunInput], factor: Factor, recs: list[BatchRecor
                 e_2, e_1, e = e_1, e, e_new
                 np.maximum(stats[:, 1], (e[:, live] > 0).sum(axis=1), out=stats[:, 1])
                 np.maximum(stats[:, 2], live.size, out=stats[:, 2])
-                lifting = gapc.gaps.k_N_m < 0.0  # a pad's lift-off: its elongation past it
                 np.maximum(stats[:, 4], e[:, lifting].max(axis=1, initial=0.0), out=stats[:, 4])
                 for rec in recs:
                     rec.store_gaps(step, e)

@@ -265,3 +265,24 @@ def test_a_clamped_run_s_lift_off_contacts_are_its_pads_on_their_elongation():
                                           "line": {"track": {"fastener_clamp_force_N": 500.0}}}))
     pressed = low.mapping.pad_compression_m[pads] * -low.gaps.k_N_m.max()
     assert low.gaps.n >= np.sum(pressed < LIFT_MARGIN_N) > 400
+
+
+def test_gap_contacts_too_many_for_their_memory_stop_the_run_before_it_allocates(monkeypatch):
+    """A low clamp force makes every pad a lift-off contact: their dense columns of K_eff^-1
+    are priced before they are allocated, and a run over GAP_ROWS_MAX_BYTES stops naming
+    the option (a resource limit, not an exhausted host)."""
+    import solver.coupling as coupling
+    from solver.errors import ResourceLimitError
+
+    track = beam_on_foundation(X, RAIL_EI_NM2, RAIL_MASS_KG_M, k_N_m2=BED_K_N_M2,
+                               c_Ns_m2=BED_C_NS_M2)
+    model = couple(track, build_train(PRESETS["CRH380A"]))
+    rail = model.structure.rail
+    q = rail.x_m.size
+    gaps = GapContacts(rail.dofs[:, :1].astype(np.int64), -np.ones((q, 1)), np.full(q, -1e6),
+                       rail.x_m, np.full(q, PRESSED_M), np.arange(q))
+    n = model.structure.K.shape[0]  # the structure's DOFs; the run's add the train's
+    monkeypatch.setattr(coupling, "GAP_ROWS_MAX_BYTES", 8 * q * n - 1)
+    with pytest.raises(ResourceLimitError) as err:
+        run_dynamics(model, FLAT, GEOMETRY, gaps=gaps)
+    assert err.value.field == "solver.fastener_law" and "MiB of influence" in str(err.value)
