@@ -168,9 +168,20 @@ def structure_dofs(s: Any, extension: tuple[float, float]) -> dict[str, int]:
     nz = sum(_subdivisions(t, height) for t in mirror.SOIL_LAYER_THICKNESS_M)
     soil = 2 * (nx + 1) * (nz + 1)
     beams = 2 * (rail_nodes + slab_nodes + plate_nodes + girder_nodes)
-    counts = {"rail_nodes": rail_nodes, "slab_nodes": slab_nodes, "plate_nodes": plate_nodes,
-              "girder_nodes": girder_nodes, "soil": soil, "total": beams + soil}
+    counts = {"fasteners": fasteners, "rail_nodes": rail_nodes, "slab_nodes": slab_nodes,
+              "plate_nodes": plate_nodes, "girder_nodes": girder_nodes,
+              "soil": soil, "total": beams + soil}
     return {k: min(v, CEILING) for k, v in counts.items()}
+
+
+def clamped_gap_bytes(parts: dict[str, int]) -> int:
+    """Bytes of the influence columns (solver.coupling.GapCoupler) of a run whose every pad
+    lifts off (``fastener_law = "clamped"``): one column of the structure's DOFs a fastener.
+
+    The worst case, and a reachable one: a clamp force below solver.simulate.LIFT_MARGIN_N
+    makes every pad a lift-off contact. ``parts``: :func:`structure_dofs`.
+    """
+    return min(BYTES * parts["fasteners"] * parts["total"], CEILING)
 
 
 def run_bytes(s: Any, steps: int, rail_nodes: int, field: bool = True) -> int:

@@ -100,6 +100,10 @@ PREVIEW_DT_FACTOR = 6.0
 PREVIEW_SOIL_HEIGHT_FACTOR = 2.0
 PREVIEW_GIRDER_FACTOR = 2.0
 
+# solver.coupling.GAP_ROWS_MAX_BYTES: the gap contacts' dense influence columns a run may
+# hold (one of the structure's DOFs long per contact)
+GAP_ROWS_MAX_BYTES = 2**30
+
 # solver.threshold
 COARSE_STEP_MM = 10.0
 COARSE_CHUNK = 4

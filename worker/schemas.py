@@ -35,10 +35,12 @@ from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from worker import mirror
 from worker.estimate import (
+    clamped_gap_bytes,
     count,
     estimate_scenario,
     estimate_search,
     extensions_m,
+    mib,
     n_steps,
     run_dt_s,
     structure_dofs,
@@ -395,6 +397,19 @@ PREVIEW_NOT_A_THRESHOLD = ("a threshold is a number to act on: it is searched at
                            "fidelity (a preview is for what-if runs)")
 
 
+def check_clamped_cost(parts: dict[str, int], field: str,
+                       found: list[PydanticCustomError]) -> None:
+    """Refuse clamped fasteners on a model whose every pad lifting off would need more
+    influence columns than a run may hold (worker.estimate.clamped_gap_bytes)."""
+    need = clamped_gap_bytes(parts)
+    if need > mirror.GAP_ROWS_MAX_BYTES:
+        found.append(bad(field, f"'clamped' on {count(parts['fasteners'])} fasteners and "
+                         f"{count(parts['total'])} DOFs: were every pad to lift off (as a low "
+                         f"clamp force makes them), its influence columns would need "
+                         f"{mib(need)} MiB, over the {mib(mirror.GAP_ROWS_MAX_BYTES)} MiB a run "
+                         "may hold: a shorter line, a coarser mesh or linear fasteners"))
+
+
 def check_scenario(s: ScenarioIn, at: str = "") -> None:
     """Raise the field-naming errors of a scenario that makes no physical sense or that the
     solver would refuse (see the module docstring), all at once; ``at`` prefixes the field
@@ -429,7 +444,10 @@ def check_scenario(s: ScenarioIn, at: str = "") -> None:
         found.append(bad(f"{at}line.track.fastener_spacing_m", f"{spacing:g} m: a track "
                          f"extension of {min(extension):g} m must carry "
                          f"{mirror.EXTENSION_MIN_FASTENER_BAYS} bays"))
-    dofs = structure_dofs(s, extension)["total"]
+    parts = structure_dofs(s, extension)
+    dofs = parts["total"]
+    if s.solver.fastener_law == "clamped":
+        check_clamped_cost(parts, f"{at}solver.fastener_law", found)
     if dofs > s.solver.max_dofs:
         found.append(bad(f"{at}solver.max_dofs", f"the model needs {count(dofs)} DOFs (the line "
                          f"and the track extensions of {extension[0]:.4g} m and "
@@ -557,6 +575,9 @@ class ThresholdSearchIn(Strict):
             if "fastener_stiffness" in varied:
                 stiffness = min(stiffness, mirror.UNCERTAIN_FASTENER_STIFFNESS_LOW_N_M)
             clip = track_value(self.base.line, "fastener_clip_stiffness_N_m")
+            if "fastener_law" in varied and self.base.solver.fastener_law != "clamped":
+                check_clamped_cost(structure_dofs(self.base, extensions_m(self.base)),
+                                   "sensitivity.parameters", found)
             if clamped and clip >= stiffness:
                 found.append(bad("base.line.track.fastener_clip_stiffness_N_m",
                                  f"must be below {stiffness:g} N/m, the lowest fastener "

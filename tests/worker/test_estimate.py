@@ -227,3 +227,49 @@ def test_a_sensitivity_study_counts_each_variant_as_the_solver_plans_it(sensitiv
     assert len(searches) <= search_cases(search) == 2 * 2 * (1 + variants)
     if "samples" in sensitivity or "fastener_damping" in sensitivity.get("parameters", []):
         assert len(searches) == search_cases(search)
+
+
+CLAMPED_SCENARIOS = [
+    {},
+    {"solver": {"rail_elements_per_bay": 2, "soil_element_size_m": 0.3}},
+    {"line": {"bridge": {"spans": 2, "span_length_m": 24.0}, "subgrade_length_m": 40,
+              "track": {"fastener_spacing_m": 0.6, "slab_length_m": 5.0,
+                        "slab_joint_gap_m": 0.0}}},
+    {"run": {"start_m": 150.0, "distance_m": 400}, "line": {"direction": "subgrade_to_bridge"}},
+]
+
+
+@pytest.mark.parametrize("body", CLAMPED_SCENARIOS, ids=[str(i) for i in
+                                                         range(len(CLAMPED_SCENARIOS))])
+def test_clamped_fasteners_are_priced_at_every_pad_of_the_solvers_model(body):
+    """The worst case of the gap contacts' influence columns (every pad lifting) is priced
+    on the solver's own pad count, exactly, and its structure DOFs (a tight upper bound)."""
+    from worker.estimate import clamped_gap_bytes, extensions_m, structure_dofs
+
+    model = ScenarioIn.model_validate({**body, "solver": {**body.get("solver", {}),
+                                                          "fastener_law": "clamped"}})
+    parts = structure_dofs(model, extensions_m(model))
+    sc = scenario_from_dict(scenario_payload(model))
+    train = build_train(resolve_vehicle(sc.vehicle), sc.train.cars)
+    _, extension = plan_run(sc, train)
+    line_model = build_line_model(sc.line, sc.solver, extension_m=extension)
+    pads = int(line_model.pads.sum())
+    assert parts["fasteners"] == pads
+    real = 8 * pads * line_model.structure().n_dof
+    assert real <= clamped_gap_bytes(parts) <= TIGHT * real
+
+
+def test_a_low_clamp_force_makes_every_pad_a_lift_off_contact():
+    """The priced worst case is reached: under a 1 kN clamp force the dynamic run carries
+    one gap contact (one influence column) per pad."""
+    from solver.mapping import solve_mapping
+    from solver.simulate import run_gaps
+
+    model = ScenarioIn.model_validate({"solver": {"fastener_law": "clamped"}, "line": {
+        "track": {"fastener_clamp_force_N": 1e3}}, "settlement": {"amplitude_mm": 5}})
+    sc = scenario_from_dict(scenario_payload(model))
+    train = build_train(resolve_vehicle(sc.vehicle), sc.train.cars)
+    _, extension = plan_run(sc, train)
+    line_model = build_line_model(sc.line, sc.solver, extension_m=extension)
+    gaps = run_gaps(sc, line_model, solve_mapping(line_model, sc.settlement))
+    assert gaps is not None and gaps.n >= int(line_model.pads.sum())

@@ -107,3 +107,9 @@ def test_track_maxima_are_the_solvers_and_refused_at_submission():
     ScenarioIn.model_validate({"line": {"track": {"ca_mortar_bond_strength_Pa": 0.0}}})
     with pytest.raises(ValueError, match="must be positive"):  # a clamp that holds nothing
         ScenarioIn.model_validate({"line": {"track": {"fastener_clamp_force_N": 0.0}}})
+
+
+def test_the_gap_columns_budget_is_the_solvers():
+    from solver import coupling
+
+    assert mirror.GAP_ROWS_MAX_BYTES == coupling.GAP_ROWS_MAX_BYTES

@@ -140,3 +140,30 @@ def test_a_preview_s_transform_a_preview_threshold_or_monitoring_is_refused():
     with pytest.raises(ValidationError, match="searched at full fidelity"):
         MonitoringIn.model_validate({"base": {"solver": {"fidelity": "preview"}},
                                      "points": [{"pier": 6, "surveys": surveys}]})
+
+
+def test_clamped_fasteners_whose_lift_offs_would_not_fit_are_refused_at_submission():
+    """Every pad of a 1.2 km subgrade lifting off would need 1.35 GiB of influence columns
+    (2 190 pads x 82 470 DOFs), over the 1 GiB a run may hold: a 422 naming the fastener
+    law, for a scenario, a search's base and a sensitivity study that runs the law; the
+    same line with linear fasteners, and the default line clamped, are accepted."""
+    from worker.schemas import ThresholdSearchIn
+
+    long_line = {"subgrade_length_m": 1200}
+    errors = _errors({"line": long_line, "solver": {"fastener_law": "clamped"}})
+    assert "MiB a run may hold" in errors["solver.fastener_law"], errors
+    ScenarioIn.model_validate({"line": long_line})
+    ScenarioIn.model_validate({"solver": {"fastener_law": "clamped"}})
+
+    def search(solver: dict, parameters: list[str] | None) -> dict:
+        return {"base": {"solver": solver, "line": long_line}, "speeds_kmh": [350],
+                "transition_lengths_m": [20], "settlements": [{"kind": "pier", "pier": 6}],
+                "sensitivity": None if parameters is None else {"parameters": parameters}}
+
+    for solver, parameters, field in (({"fastener_law": "clamped"}, None, "fastener_law"),
+                                      ({}, ["fastener_law"], "sensitivity.parameters")):
+        with pytest.raises(ValidationError) as err:
+            ThresholdSearchIn.model_validate(search(solver, parameters))
+        found = {(e.get("ctx") or {}).get("field"): e["msg"] for e in err.value.errors()}
+        assert "MiB a run may hold" in found[field if "." in field else "solver." + field]
+    ThresholdSearchIn.model_validate(search({}, ["fastener_stiffness"]))
