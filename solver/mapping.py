@@ -558,6 +558,10 @@ class MappingResult:
     pad_rest_m: NDArray[np.float64] | None = None
     fastener_lift_max_m: float = 0.0
     fastener_lift_x_m: float | None = None
+    # every piece's compression in the settled state, g·u - s, m, (n_pieces,): what a closed
+    # layer piece's lift-off must undo (solver.simulate.lifting_layers; a wall tie's in the
+    # piece's own sign, not its contact's)
+    compression_m: NDArray[np.float64] | None = None
 
     def rail_irregularity_m(self, x_m: ArrayLike) -> NDArray[np.float64]:
         """Rail deformation change at any x on the rail (Hermite), same shape as x, m."""
@@ -713,7 +717,8 @@ def solve_mapping(model: LineModel, settlement: SettlementSpec, *,
         separated_undisturbed=int(np.sum(unilateral & ~before)),
         residual=max(base.residual, settled.residual),
         iterations=base.iterations + settled.iterations,
-        opening_m=opening, **_largest_layer_opening(p, opening - opening_before), **pad)
+        opening_m=opening, **_largest_layer_opening(p, opening - opening_before), **pad,
+        compression_m=p.G @ settled.u - gap)
 
 
 def _largest_layer_opening(p: Pieces, opened: NDArray[np.float64]) -> dict[str, float | None]:

@@ -139,6 +139,12 @@ class SolverSpec:
     # pad and only the clips hold it, in the mapping and in the dynamic run; docs/model.md
     # "The fasteners' clamping limit")
     fastener_law: Literal["linear", "clamped"] = "linear"
+    # a layer piece closed in the settled state, in a hanging run (separated_springs
+    # "removed"): "bilateral" (default for now: a linear spring about the settled state, as
+    # the seed's dynamic model) or "lift_off" (compression only, as the mapping has it: where
+    # the train pulls it past its settled compression it lifts off, the debonded mortar's
+    # law; about 7x the run's cost). docs/model.md "Closed layers under the train"
+    closed_layers: Literal["bilateral", "lift_off"] = "bilateral"
     # "full": the discretisation above; "preview": a coarser one of the same model for
     # what-if (solver.fidelity; how close it comes: bench/bench_preview.py, bench/RESULTS.md)
     fidelity: Literal["full", "preview"] = "full"

@@ -30,6 +30,7 @@ from solver.contact import (
     hertz_compression,
     hertz_constant,
 )
+from solver.coupling import GAP_ROWS_MAX_BYTES
 from solver.coverage import coverage_warnings
 from solver.errors import InvalidModelError, ResourceLimitError, SingularSystemError
 from solver.fidelity import discretisation, preview_warning
@@ -406,13 +407,43 @@ def lifting_pads(scenario: Scenario, line_model: LineModel, mapping: MappingResu
                                        | (pressed < LIFT_MARGIN_N))
 
 
+def check_closed_layers(scenario: Scenario) -> None:
+    """Closed layers lift off only in a hanging run: under ``separated_springs = "kept"``
+    even the separated pieces are linear springs."""
+    if (scenario.solver.closed_layers == "lift_off"
+            and scenario.solver.separated_springs != "removed"):
+        raise InvalidModelError("solver.closed_layers: 'lift_off' needs a hanging run "
+                                "(solver.separated_springs 'removed')",
+                                field="solver.closed_layers")
+
+
+def lifting_layers(scenario: Scenario, line_model: LineModel, mapping: MappingResult
+                   ) -> NDArray[np.bool_]:
+    """(n_pieces,) the interlayer pieces closed in the settled state that a hanging run
+    (``separated_springs = "removed"``) may let lift off under the train: every unbonded
+    compression-only layer piece (a piece the mortar's bond holds stays bilateral; its
+    cracking under the train is not modelled). A study, not a run's default: on the default
+    line the wheel hardly feels it at 7x the cost (docs/model.md "Closed layers under the
+    train"; tools/layer_lift_off.py)."""
+    p = line_model.pieces
+    check_closed_layers(scenario)
+    if mapping.compression_m is None:
+        raise InvalidModelError("the mapping gave no piece compressions",
+                                field="solver.closed_layers")
+    cap = line_model.bond_capacity_N
+    bonded = np.zeros(p.n, dtype=bool) if cap is None else cap > 0.0
+    return mapping.active & p.compression_only & ~p.of_kind("fastener") & ~bonded
+
+
 def run_gaps(scenario: Scenario, line_model: LineModel, mapping: MappingResult,
              lifting: NDArray[np.bool_] | None = None) -> GapContacts | None:
     """The dynamic run's gap contacts: every piece out of its state (:func:`run_active_set`),
     open by its opening in the settled mapping, and (``fastener_law = "clamped"``) every
     pad the settlement disturbs, as a lift-off (:class:`solver.contact.GapContacts`; None:
     none). ``lifting``: those pads, if given (a batch takes the union of its runs': the law
-    is exact for any seated pad, each run with its own pads' compressions)."""
+    is exact for any seated pad, each run with its own pads' compressions). With
+    ``closed_layers = "lift_off"`` the closed layer pieces of :func:`lifting_layers` too,
+    each a lift-off contact as a pad is, open by its settled compression."""
     active = run_active_set(scenario, mapping)
     if active is None or mapping.opening_m is None:
         return None
@@ -424,6 +455,17 @@ def run_gaps(scenario: Scenario, line_model: LineModel, mapping: MappingResult,
     lifting = lifting & active & line_model.pads
     if lifting.any():
         opening = np.where(lifting, np.maximum(mapping.pad_compression_m, 0.0), opening)
+    if scenario.solver.closed_layers == "lift_off":
+        layers = lifting_layers(scenario, line_model, mapping)
+        opening = np.where(layers, np.maximum(mapping.compression_m, 0.0), opening)
+        lifting = lifting | layers
+        need = 8 * int(np.sum(pieces | lifting)) * line_model.K_elements.shape[0]
+        if need > GAP_ROWS_MAX_BYTES:  # priced before the columns are (solver.coupling)
+            raise ResourceLimitError(
+                f"{int(np.sum(pieces | lifting))} gap contacts (every closed layer piece "
+                f"may lift off) need {need / 2**20:.0f} MiB of influence columns, over "
+                f"{GAP_ROWS_MAX_BYTES / 2**20:.0f} MiB: a shorter line, a coarser mesh or "
+                "closed layers 'bilateral'", field="solver.closed_layers")
     sign = np.where(lifting, -1.0, 1.0)
     return gap_contacts(sp.diags_array(sign) @ rows, sign * p.k_N_m, p.x_m, pieces | lifting,
                         opening, c_Ns_m=sign * p.c_Ns_m)
@@ -431,6 +473,7 @@ def run_gaps(scenario: Scenario, line_model: LineModel, mapping: MappingResult,
 
 def prepare_run(scenario: Scenario) -> RunSetup:
     """Vehicle, line model with the mapping's interlayer state, irregularity, run geometry."""
+    check_closed_layers(scenario)
     train = build_train(resolve_vehicle(scenario.vehicle), scenario.train.cars)
     geometry, extension = plan_run(scenario, train)
     line_model = build_line_model(scenario.line, scenario.solver, extension_m=extension)
@@ -548,7 +591,8 @@ def answer(scenario: Scenario, setup: RunSetup, result: DynamicResult, wall_s: f
                       "factorization": counters.get("factorization", ""),
                       "structure": dict(structure.info),
                       "discretisation": grid.to_json()}
-    # pad_lift_max_m: the largest lift-off of a pad seated in the settled state (clamped)
+    # pad_lift_max_m: the largest lift-off of a piece seated in the settled state, a pad
+    # (fastener_law "clamped") or a closed layer piece (closed_layers "lift_off")
     gaps = {k: counters[k] for k in ("gap_contacts", "gap_rank_max", "gap_closed_max",
                                      "gap_outside_max_m", "gap_resolved_steps", "pad_lift_max_m")
             if k in counters}

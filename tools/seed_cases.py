@@ -119,6 +119,13 @@ SEARCHES: dict[str, dict[str, Any]] = {
         "speeds_kmh": [350], "transition_lengths_m": [20],
         "settlements": [{"kind": "pier", "pier": 6}], "tolerance_mm": 0.5, "max_amplitude_mm": 40,
     },
+    # pier 6 on a hanging track whose closed layers lift off under the train (docs/model.md
+    # "Closed layers under the train": against the same with closed_layers "bilateral")
+    "threshold_search_pier6_350kmh_hanging_lift_off": {
+        "base": {"solver": {"separated_springs": "removed", "closed_layers": "lift_off"}},
+        "speeds_kmh": [350], "transition_lengths_m": [20],
+        "settlements": [{"kind": "pier", "pier": 6}], "tolerance_mm": 0.5, "max_amplitude_mm": 40,
+    },
     # that row's sensitivity (docs/model.md): a tornado over every input that applies
     "threshold_search_sensitivity_pier6_350kmh_tornado": {
         "speeds_kmh": [350], "transition_lengths_m": [20],

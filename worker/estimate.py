@@ -168,20 +168,26 @@ def structure_dofs(s: Any, extension: tuple[float, float]) -> dict[str, int]:
     nz = sum(_subdivisions(t, height) for t in mirror.SOIL_LAYER_THICKNESS_M)
     soil = 2 * (nx + 1) * (nz + 1)
     beams = 2 * (rail_nodes + slab_nodes + plate_nodes + girder_nodes)
-    counts = {"fasteners": fasteners, "rail_nodes": rail_nodes, "slab_nodes": slab_nodes,
+    # interlayer pieces (solver.elements.springs.distributed_layer): Gauss points on every
+    # interval between the nodes of a layer's two sides, at most the nodes of both (the
+    # mortar: slab on base plate; under the plates: girders, the soil's surface, the beds)
+    layer_pieces = mirror.LAYER_GAUSS_POINTS * (slab_nodes + plate_nodes + girder_nodes + nx + 1)
+    counts = {"fasteners": fasteners, "layer_pieces": layer_pieces,
+              "rail_nodes": rail_nodes, "slab_nodes": slab_nodes,
               "plate_nodes": plate_nodes, "girder_nodes": girder_nodes,
               "soil": soil, "total": beams + soil}
     return {k: min(v, CEILING) for k, v in counts.items()}
 
 
-def clamped_gap_bytes(parts: dict[str, int]) -> int:
-    """Bytes of the influence columns (solver.coupling.GapCoupler) of a run whose every pad
-    lifts off (``fastener_law = "clamped"``): one column of the structure's DOFs a fastener.
-
-    The worst case, and a reachable one: a clamp force below solver.simulate.LIFT_MARGIN_N
-    makes every pad a lift-off contact. ``parts``: :func:`structure_dofs`.
+def lift_off_gap_bytes(parts: dict[str, int], pads: bool, layers: bool) -> int:
+    """Bytes of the influence columns (solver.coupling.GapCoupler) of a run's lift-off
+    contacts, one column of the structure's DOFs a contact: every pad
+    (``fastener_law = "clamped"``; the worst case, and a reachable one: a clamp force below
+    solver.simulate.LIFT_MARGIN_N makes every pad one) and every layer piece
+    (``closed_layers = "lift_off"``: each closed one is). ``parts``: :func:`structure_dofs`.
     """
-    return min(BYTES * parts["fasteners"] * parts["total"], CEILING)
+    contacts = (parts["fasteners"] if pads else 0) + (parts["layer_pieces"] if layers else 0)
+    return min(BYTES * contacts * parts["total"], CEILING)
 
 
 def run_bytes(s: Any, steps: int, rail_nodes: int, field: bool = True) -> int:

@@ -94,6 +94,11 @@ FIELD_DOCS: dict[str, dict[str, Doc]] = {
                          "in compression only under the clips' clamping force: pulled past "
                          "line.track.fastener_clamp_force_N the rail lifts off its pad and the "
                          "clips alone hold it).", None, "linear"),
+        "closed_layers": ("Interlayer pieces closed in the settled state, in a hanging run "
+                          "(separated_springs removed): bilateral (linear springs, the "
+                          "seed's dynamic model) or lift_off (compression only: they lift off "
+                          "where the train pulls them past their settled compression; about "
+                          "7x the run's cost).", None, "bilateral"),
         "fidelity": ("full: the discretisation above; preview: the same model on a coarser "
                      "grid (time step x6, soil element height x2, girder elements x2) for "
                      "what-if; on the seed's 19 examples its indices came within 2.4 % of "

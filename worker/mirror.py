@@ -103,6 +103,7 @@ PREVIEW_GIRDER_FACTOR = 2.0
 # solver.coupling.GAP_ROWS_MAX_BYTES: the gap contacts' dense influence columns a run may
 # hold (one of the structure's DOFs long per contact)
 GAP_ROWS_MAX_BYTES = 2**30
+LAYER_GAUSS_POINTS = 4  # solver.elements.springs.N_GAUSS: pieces of a layer's interval
 
 # solver.threshold
 COARSE_STEP_MM = 10.0

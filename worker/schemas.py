@@ -35,11 +35,11 @@ from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from worker import mirror
 from worker.estimate import (
-    clamped_gap_bytes,
     count,
     estimate_scenario,
     estimate_search,
     extensions_m,
+    lift_off_gap_bytes,
     mib,
     n_steps,
     run_dt_s,
@@ -318,6 +318,8 @@ class SolverIn(Strict):
     separated_springs: Literal["kept", "removed"] = "kept"
     # docs/model.md "The fasteners' clamping limit": the rail lifts off its pad ("clamped")
     fastener_law: Literal["linear", "clamped"] = "linear"
+    # docs/model.md "Closed layers under the train": a hanging run's closed layers lift off
+    closed_layers: Literal["bilateral", "lift_off"] = "bilateral"
     # solver.fidelity: "preview" coarsens the grid above for what-if (docs/model.md)
     fidelity: Literal["full", "preview"] = "full"
 
@@ -397,17 +399,21 @@ PREVIEW_NOT_A_THRESHOLD = ("a threshold is a number to act on: it is searched at
                            "fidelity (a preview is for what-if runs)")
 
 
-def check_clamped_cost(parts: dict[str, int], field: str,
-                       found: list[PydanticCustomError]) -> None:
-    """Refuse clamped fasteners on a model whose every pad lifting off would need more
-    influence columns than a run may hold (worker.estimate.clamped_gap_bytes)."""
-    need = clamped_gap_bytes(parts)
+def check_lift_off_cost(parts: dict[str, int], pads: bool, layers: bool, field: str,
+                        found: list[PydanticCustomError]) -> None:
+    """Refuse lift-off contacts (clamped pads, closed layers lifting off) whose influence
+    columns would not fit in what a run may hold (worker.estimate.lift_off_gap_bytes)."""
+    need = lift_off_gap_bytes(parts, pads, layers)
     if need > mirror.GAP_ROWS_MAX_BYTES:
-        found.append(bad(field, f"'clamped' on {count(parts['fasteners'])} fasteners and "
-                         f"{count(parts['total'])} DOFs: were every pad to lift off (as a low "
-                         f"clamp force makes them), its influence columns would need "
-                         f"{mib(need)} MiB, over the {mib(mirror.GAP_ROWS_MAX_BYTES)} MiB a run "
-                         "may hold: a shorter line, a coarser mesh or linear fasteners"))
+        what = " and ".join(([f"{count(parts['fasteners'])} pads (fastener_law 'clamped', "
+                              "were each to lift off, as a low clamp force makes them)"]
+                             if pads else [])
+                            + ([f"{count(parts['layer_pieces'])} interlayer pieces "
+                                "(closed_layers 'lift_off')"] if layers else []))
+        found.append(bad(field, f"lift-off contacts on {what} over {count(parts['total'])} "
+                         f"DOFs would need {mib(need)} MiB of influence columns, over the "
+                         f"{mib(mirror.GAP_ROWS_MAX_BYTES)} MiB a run may hold: a shorter "
+                         "line, a coarser mesh, linear fasteners or bilateral closed layers"))
 
 
 def check_scenario(s: ScenarioIn, at: str = "") -> None:
@@ -426,6 +432,10 @@ def check_scenario(s: ScenarioIn, at: str = "") -> None:
         found.append(bad(f"{at}solver.fidelity", "the preview does not run clamped fasteners: "
                          "a rail lifting off its pads (fastener_law 'clamped') needs the full "
                          "time step to resolve its reseating"))
+    if s.solver.closed_layers == "lift_off" and s.solver.separated_springs != "removed":
+        found.append(bad(f"{at}solver.closed_layers", "'lift_off' needs a hanging run "
+                         "(solver.separated_springs 'removed'): kept, even the separated "
+                         "pieces are linear springs"))
     clip = track_value(s.line, "fastener_clip_stiffness_N_m")
     if s.solver.fastener_law == "clamped" and clip >= track_value(s.line,
                                                                    "fastener_stiffness_N_m"):
@@ -446,8 +456,10 @@ def check_scenario(s: ScenarioIn, at: str = "") -> None:
                          f"{mirror.EXTENSION_MIN_FASTENER_BAYS} bays"))
     parts = structure_dofs(s, extension)
     dofs = parts["total"]
-    if s.solver.fastener_law == "clamped":
-        check_clamped_cost(parts, f"{at}solver.fastener_law", found)
+    pads, layers = s.solver.fastener_law == "clamped", s.solver.closed_layers == "lift_off"
+    if pads or layers:
+        check_lift_off_cost(parts, pads, layers,
+                            f"{at}solver.{'closed_layers' if layers else 'fastener_law'}", found)
     if dofs > s.solver.max_dofs:
         found.append(bad(f"{at}solver.max_dofs", f"the model needs {count(dofs)} DOFs (the line "
                          f"and the track extensions of {extension[0]:.4g} m and "
@@ -576,8 +588,9 @@ class ThresholdSearchIn(Strict):
                 stiffness = min(stiffness, mirror.UNCERTAIN_FASTENER_STIFFNESS_LOW_N_M)
             clip = track_value(self.base.line, "fastener_clip_stiffness_N_m")
             if "fastener_law" in varied and self.base.solver.fastener_law != "clamped":
-                check_clamped_cost(structure_dofs(self.base, extensions_m(self.base)),
-                                   "sensitivity.parameters", found)
+                check_lift_off_cost(structure_dofs(self.base, extensions_m(self.base)), True,
+                                    self.base.solver.closed_layers == "lift_off",
+                                    "sensitivity.parameters", found)
             if clamped and clip >= stiffness:
                 found.append(bad("base.line.track.fastener_clip_stiffness_N_m",
                                  f"must be below {stiffness:g} N/m, the lowest fastener "

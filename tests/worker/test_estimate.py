@@ -244,7 +244,7 @@ CLAMPED_SCENARIOS = [
 def test_clamped_fasteners_are_priced_at_every_pad_of_the_solvers_model(body):
     """The worst case of the gap contacts' influence columns (every pad lifting) is priced
     on the solver's own pad count, exactly, and its structure DOFs (a tight upper bound)."""
-    from worker.estimate import clamped_gap_bytes, extensions_m, structure_dofs
+    from worker.estimate import extensions_m, lift_off_gap_bytes, structure_dofs
 
     model = ScenarioIn.model_validate({**body, "solver": {**body.get("solver", {}),
                                                           "fastener_law": "clamped"}})
@@ -256,7 +256,7 @@ def test_clamped_fasteners_are_priced_at_every_pad_of_the_solvers_model(body):
     pads = int(line_model.pads.sum())
     assert parts["fasteners"] == pads
     real = 8 * pads * line_model.structure().n_dof
-    assert real <= clamped_gap_bytes(parts) <= TIGHT * real
+    assert real <= lift_off_gap_bytes(parts, True, False) <= TIGHT * real
 
 
 def test_a_low_clamp_force_makes_every_pad_a_lift_off_contact():
@@ -273,3 +273,27 @@ def test_a_low_clamp_force_makes_every_pad_a_lift_off_contact():
     line_model = build_line_model(sc.line, sc.solver, extension_m=extension)
     gaps = run_gaps(sc, line_model, solve_mapping(line_model, sc.settlement))
     assert gaps is not None and gaps.n >= int(line_model.pads.sum())
+
+
+LAYER_KINDS = ("ca_mortar", "plate_girder", "plate_soil", "plate_bed")
+
+
+@pytest.mark.parametrize("body", SCENARIOS, ids=[str(i) for i in range(len(SCENARIOS))])
+def test_the_layer_pieces_are_a_tight_upper_bound_of_the_solvers(body):
+    """Every interlayer piece may be a lift-off contact (closed_layers "lift_off"): their
+    count, in closed form, bounds the solver's within 15 %."""
+    from worker.estimate import extensions_m, lift_off_gap_bytes, structure_dofs
+
+    model = ScenarioIn.model_validate(body)
+    parts = structure_dofs(model, extensions_m(model))
+    sc = scenario_from_dict(scenario_payload(model))
+    train = build_train(resolve_vehicle(sc.vehicle), sc.train.cars)
+    _, extension = plan_run(sc, train)
+    p = build_line_model(sc.line, sc.solver, extension_m=extension).pieces
+    real = sum(int(np.sum(p.of_kind(k))) for k in LAYER_KINDS)
+    assert real == int(np.sum(p.compression_only)) - int(np.sum(p.of_kind("fastener")
+                                                               & p.compression_only))
+    assert real <= parts["layer_pieces"] <= TIGHT * real, (parts["layer_pieces"], real)
+    both = lift_off_gap_bytes(parts, True, True)
+    assert both == lift_off_gap_bytes(parts, True, False) + lift_off_gap_bytes(parts, False,
+                                                                               True)

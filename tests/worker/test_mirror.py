@@ -113,3 +113,9 @@ def test_the_gap_columns_budget_is_the_solvers():
     from solver import coupling
 
     assert mirror.GAP_ROWS_MAX_BYTES == coupling.GAP_ROWS_MAX_BYTES
+
+
+def test_the_layer_gauss_points_are_the_solvers():
+    from solver.elements import springs
+
+    assert mirror.LAYER_GAUSS_POINTS == springs.N_GAUSS

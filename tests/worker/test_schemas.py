@@ -167,3 +167,20 @@ def test_clamped_fasteners_whose_lift_offs_would_not_fit_are_refused_at_submissi
         found = {(e.get("ctx") or {}).get("field"): e["msg"] for e in err.value.errors()}
         assert "MiB a run may hold" in found[field if "." in field else "solver." + field]
     ThresholdSearchIn.model_validate(search({}, ["fastener_stiffness"]))
+
+
+def test_closed_layers_lift_off_only_in_a_hanging_run_and_only_where_its_contacts_fit():
+    """'lift_off' under kept springs is a 422 on solver.closed_layers; hanging on the
+    default line it is accepted (at most 6 032 layer pieces x 8 682 DOFs: 400 MiB); on a
+    600 m subgrade (17 600 x 42 546: 5.7 GiB) it is refused, naming the field, while the
+    bilateral default is accepted there."""
+    errors = _errors({"solver": {"closed_layers": "lift_off"}})
+    assert "needs a hanging run" in errors["solver.closed_layers"]
+    hanging = {"separated_springs": "removed", "closed_layers": "lift_off"}
+    ScenarioIn.model_validate({"solver": hanging})
+    errors = _errors({"solver": hanging, "line": {"subgrade_length_m": 600}})
+    assert "MiB a run may hold" in errors["solver.closed_layers"], errors
+    ScenarioIn.model_validate({"solver": {"separated_springs": "removed"},
+                               "line": {"subgrade_length_m": 600}})
+    with pytest.raises(ValidationError):
+        ScenarioIn.model_validate({"solver": {"closed_layers": "unilateral"}})
