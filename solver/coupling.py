@@ -33,9 +33,10 @@ from solver.system import divergence
 # +4 % at 0.25; the reliability line diverged at 1.2 and 1.8, ran at 0.9). Assumption: a
 # margin of 2 below the onset seen. A run stops when such a piece closes.
 GAP_RESOLUTION_MAX = 0.5
-# Assumption: the gap pieces' columns of K_eff^-1 (q x n, dense) may take this much memory;
-# past it a run stops before it allocates them (the default line's clamped pier-6 run needs
-# 4 MiB, every pad of it 34 MiB)
+# Assumption: the gap pieces' columns of K_eff^-1 (q x n, dense) and their couplings with
+# each other (q x q) may take this much memory; past it a run stops before it allocates them
+# (the default line's clamped pier-6 run needs 4 MiB, every pad of it 34 MiB, every pad and
+# closed layer piece, closed_layers "lift_off", 696 MiB)
 GAP_ROWS_MAX_BYTES = 2**30
 NEWTON_TOL_M = 1e-14  # contact-compression step below which Newton has converged, m
 NEWTON_MAX_ITER = 40
@@ -218,12 +219,12 @@ class GapCoupler:
     def __init__(self, factor: Factor, n: int, gaps: GapContacts, path: ContactPath) -> None:
         self.gaps = gaps
         q = gaps.n
-        if 8 * q * n > GAP_ROWS_MAX_BYTES:
+        if 8 * q * (n + q) > GAP_ROWS_MAX_BYTES:
             law = "fastener_law" if np.any(gaps.k_N_m < 0.0) else "separated_springs"
             raise ResourceLimitError(
-                f"{q} gap contacts on {n} DOFs need {8 * q * n / 2**20:.0f} MiB of influence "
-                f"columns, over {GAP_ROWS_MAX_BYTES / 2**20:.0f} MiB: a shorter line or a "
-                "coarser mesh", field=f"solver.{law}")
+                f"{q} gap contacts on {n} DOFs need {8 * q * (n + q) / 2**20:.0f} MiB of "
+                f"influence columns and couplings, over {GAP_ROWS_MAX_BYTES / 2**20:.0f} "
+                "MiB: a shorter line or a coarser mesh", field=f"solver.{law}")
         self.rows = np.zeros((q, n))
         for c0 in range(0, q, 64):  # blocks of right-hand sides
             c1 = min(c0 + 64, q)

@@ -459,11 +459,12 @@ def run_gaps(scenario: Scenario, line_model: LineModel, mapping: MappingResult,
         layers = lifting_layers(scenario, line_model, mapping)
         opening = np.where(layers, np.maximum(mapping.compression_m, 0.0), opening)
         lifting = lifting | layers
-        need = 8 * int(np.sum(pieces | lifting)) * line_model.K_elements.shape[0]
+        q = int(np.sum(pieces | lifting))
+        need = 8 * q * (line_model.K_elements.shape[0] + q)
         if need > GAP_ROWS_MAX_BYTES:  # priced before the columns are (solver.coupling)
             raise ResourceLimitError(
-                f"{int(np.sum(pieces | lifting))} gap contacts (every closed layer piece "
-                f"may lift off) need {need / 2**20:.0f} MiB of influence columns, over "
+                f"{q} gap contacts (every closed layer piece may lift off) need "
+                f"{need / 2**20:.0f} MiB of influence columns and couplings, over "
                 f"{GAP_ROWS_MAX_BYTES / 2**20:.0f} MiB: a shorter line, a coarser mesh or "
                 "closed layers 'bilateral'", field="solver.closed_layers")
     sign = np.where(lifting, -1.0, 1.0)

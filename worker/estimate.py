@@ -181,13 +181,14 @@ def structure_dofs(s: Any, extension: tuple[float, float]) -> dict[str, int]:
 
 def lift_off_gap_bytes(parts: dict[str, int], pads: bool, layers: bool) -> int:
     """Bytes of the influence columns (solver.coupling.GapCoupler) of a run's lift-off
-    contacts, one column of the structure's DOFs a contact: every pad
+    contacts, one column of the structure's DOFs a contact, and of their couplings with
+    each other (a square of them): every pad
     (``fastener_law = "clamped"``; the worst case, and a reachable one: a clamp force below
     solver.simulate.LIFT_MARGIN_N makes every pad one) and every layer piece
     (``closed_layers = "lift_off"``: each closed one is). ``parts``: :func:`structure_dofs`.
     """
     contacts = (parts["fasteners"] if pads else 0) + (parts["layer_pieces"] if layers else 0)
-    return min(BYTES * contacts * parts["total"], CEILING)
+    return min(BYTES * contacts * (parts["total"] + contacts), CEILING)
 
 
 def run_bytes(s: Any, steps: int, rail_nodes: int, field: bool = True) -> int:

@@ -101,7 +101,7 @@ PREVIEW_SOIL_HEIGHT_FACTOR = 2.0
 PREVIEW_GIRDER_FACTOR = 2.0
 
 # solver.coupling.GAP_ROWS_MAX_BYTES: the gap contacts' dense influence columns a run may
-# hold (one of the structure's DOFs long per contact)
+# hold (one of the structure's DOFs long per contact) with their couplings (q x q)
 GAP_ROWS_MAX_BYTES = 2**30
 LAYER_GAUSS_POINTS = 4  # solver.elements.springs.N_GAUSS: pieces of a layer's interval
 

@@ -282,7 +282,7 @@ def test_gap_contacts_too_many_for_their_memory_stop_the_run_before_it_allocates
     gaps = GapContacts(rail.dofs[:, :1].astype(np.int64), -np.ones((q, 1)), np.full(q, -1e6),
                        rail.x_m, np.full(q, PRESSED_M), np.arange(q))
     n = model.structure.K.shape[0]  # the structure's DOFs; the run's add the train's
-    monkeypatch.setattr(coupling, "GAP_ROWS_MAX_BYTES", 8 * q * n - 1)
+    monkeypatch.setattr(coupling, "GAP_ROWS_MAX_BYTES", 8 * q * (n + q) - 1)
     with pytest.raises(ResourceLimitError) as err:
         run_dynamics(model, FLAT, GEOMETRY, gaps=gaps)
     assert err.value.field == "solver.fastener_law" and "MiB of influence" in str(err.value)

@@ -255,7 +255,7 @@ def test_clamped_fasteners_are_priced_at_every_pad_of_the_solvers_model(body):
     line_model = build_line_model(sc.line, sc.solver, extension_m=extension)
     pads = int(line_model.pads.sum())
     assert parts["fasteners"] == pads
-    real = 8 * pads * line_model.structure().n_dof
+    real = 8 * pads * (line_model.structure().n_dof + pads)
     assert real <= lift_off_gap_bytes(parts, True, False) <= TIGHT * real
 
 
@@ -294,6 +294,5 @@ def test_the_layer_pieces_are_a_tight_upper_bound_of_the_solvers(body):
     assert real == int(np.sum(p.compression_only)) - int(np.sum(p.of_kind("fastener")
                                                                & p.compression_only))
     assert real <= parts["layer_pieces"] <= TIGHT * real, (parts["layer_pieces"], real)
-    both = lift_off_gap_bytes(parts, True, True)
-    assert both == lift_off_gap_bytes(parts, True, False) + lift_off_gap_bytes(parts, False,
-                                                                               True)
+    q, n = parts["fasteners"] + parts["layer_pieces"], parts["total"]
+    assert lift_off_gap_bytes(parts, True, True) == 8 * q * (n + q)

@@ -143,10 +143,11 @@ def test_a_preview_s_transform_a_preview_threshold_or_monitoring_is_refused():
 
 
 def test_clamped_fasteners_whose_lift_offs_would_not_fit_are_refused_at_submission():
-    """Every pad of a 1.2 km subgrade lifting off would need 1.35 GiB of influence columns
-    (2 190 pads x 82 470 DOFs), over the 1 GiB a run may hold: a 422 naming the fastener
-    law, for a scenario, a search's base and a sensitivity study that runs the law; the
-    same line with linear fasteners, and the default line clamped, are accepted."""
+    """Every pad of a 1.2 km subgrade lifting off would need 1.38 GiB of influence columns
+    and couplings (2 190 pads x (82 470 DOFs + 2 190)), over the 1 GiB a run may hold: a
+    422 naming the fastener law, for a scenario, a search's base and a sensitivity study
+    that runs the law; the same line with linear fasteners, and the default line clamped,
+    are accepted."""
     from worker.schemas import ThresholdSearchIn
 
     long_line = {"subgrade_length_m": 1200}
@@ -171,9 +172,9 @@ def test_clamped_fasteners_whose_lift_offs_would_not_fit_are_refused_at_submissi
 
 def test_closed_layers_lift_off_only_in_a_hanging_run_and_only_where_its_contacts_fit():
     """'lift_off' under kept springs is a 422 on solver.closed_layers; hanging on the
-    default line it is accepted (at most 6 032 layer pieces x 8 682 DOFs: 400 MiB); on a
-    600 m subgrade (17 600 x 42 546: 5.7 GiB) it is refused, naming the field, while the
-    bilateral default is accepted there."""
+    default line it is accepted (at most 6 032 layer pieces x (8 682 DOFs + 6 032): 677
+    MiB); on a 600 m subgrade (17 600 x (42 546 + 17 600): 7.9 GiB) it is refused, naming
+    the field, while the bilateral default is accepted there."""
     errors = _errors({"solver": {"closed_layers": "lift_off"}})
     assert "needs a hanging run" in errors["solver.closed_layers"]
     hanging = {"separated_springs": "removed", "closed_layers": "lift_off"}
