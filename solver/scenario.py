@@ -143,7 +143,8 @@ class SolverSpec:
     # "removed"): "bilateral" (default for now: a linear spring about the settled state, as
     # the seed's dynamic model) or "lift_off" (compression only, as the mapping has it: where
     # the train pulls it past its settled compression it lifts off, the debonded mortar's
-    # law; about 7x the run's cost). docs/model.md "Closed layers under the train"
+    # law; 7x the run's cost or more; pier 6's hanging threshold 2.26 -> 2.38 mm).
+    # docs/model.md "Closed layers under the train"
     closed_layers: Literal["bilateral", "lift_off"] = "bilateral"
     # "full": the discretisation above; "preview": a coarser one of the same model for
     # what-if (solver.fidelity; how close it comes: bench/bench_preview.py, bench/RESULTS.md)

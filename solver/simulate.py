@@ -422,9 +422,9 @@ def lifting_layers(scenario: Scenario, line_model: LineModel, mapping: MappingRe
     """(n_pieces,) the interlayer pieces closed in the settled state that a hanging run
     (``separated_springs = "removed"``) may let lift off under the train: every unbonded
     compression-only layer piece (a piece the mortar's bond holds stays bilateral; its
-    cracking under the train is not modelled). A study, not a run's default: on the default
-    line the wheel hardly feels it at 7x the cost (docs/model.md "Closed layers under the
-    train"; tools/layer_lift_off.py)."""
+    cracking under the train is not modelled). Not the default: pier 6's hanging threshold
+    moves by 0.12 mm with it, inside the search's tolerance, at 7x a run's cost or more
+    (docs/model.md "Closed layers under the train"; tools/layer_lift_off.py)."""
     p = line_model.pieces
     check_closed_layers(scenario)
     if mapping.compression_m is None:
