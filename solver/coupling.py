@@ -204,6 +204,17 @@ class ContactCoupler:
             u -= Z @ force.T
 
 
+def check_gap_memory(q: int, n: int, field: str, advice: str = "") -> None:
+    """Stop before ``q`` gap contacts' influence columns on ``n`` DOFs and their couplings
+    (8 q (n + q) bytes) are allocated past GAP_ROWS_MAX_BYTES, naming ``field``."""
+    need = 8 * q * (n + q)
+    if need > GAP_ROWS_MAX_BYTES:
+        raise ResourceLimitError(
+            f"{q} gap contacts on {n} DOFs need {need / 2**20:.0f} MiB of influence columns "
+            f"and couplings, over {GAP_ROWS_MAX_BYTES / 2**20:.0f} MiB: a shorter line or a "
+            f"coarser mesh{advice}", field=field)
+
+
 class GapCoupler:
     """The gap contacts' share of the low-rank coupling: one column of K_eff^-1 a piece.
 
@@ -219,12 +230,8 @@ class GapCoupler:
     def __init__(self, factor: Factor, n: int, gaps: GapContacts, path: ContactPath) -> None:
         self.gaps = gaps
         q = gaps.n
-        if 8 * q * (n + q) > GAP_ROWS_MAX_BYTES:
-            law = "fastener_law" if np.any(gaps.k_N_m < 0.0) else "separated_springs"
-            raise ResourceLimitError(
-                f"{q} gap contacts on {n} DOFs need {8 * q * (n + q) / 2**20:.0f} MiB of "
-                f"influence columns and couplings, over {GAP_ROWS_MAX_BYTES / 2**20:.0f} "
-                "MiB: a shorter line or a coarser mesh", field=f"solver.{law}")
+        law = "fastener_law" if np.any(gaps.k_N_m < 0.0) else "separated_springs"
+        check_gap_memory(q, n, f"solver.{law}")
         self.rows = np.zeros((q, n))
         for c0 in range(0, q, 64):  # blocks of right-hand sides
             c1 = min(c0 + 64, q)

@@ -30,7 +30,7 @@ from solver.contact import (
     hertz_compression,
     hertz_constant,
 )
-from solver.coupling import GAP_ROWS_MAX_BYTES
+from solver.coupling import check_gap_memory
 from solver.coverage import coverage_warnings
 from solver.errors import InvalidModelError, ResourceLimitError, SingularSystemError
 from solver.fidelity import discretisation, preview_warning
@@ -459,14 +459,9 @@ def run_gaps(scenario: Scenario, line_model: LineModel, mapping: MappingResult,
         layers = lifting_layers(scenario, line_model, mapping)
         opening = np.where(layers, np.maximum(mapping.compression_m, 0.0), opening)
         lifting = lifting | layers
-        q = int(np.sum(pieces | lifting))
-        need = 8 * q * (line_model.K_elements.shape[0] + q)
-        if need > GAP_ROWS_MAX_BYTES:  # priced before the columns are (solver.coupling)
-            raise ResourceLimitError(
-                f"{q} gap contacts (every closed layer piece may lift off) need "
-                f"{need / 2**20:.0f} MiB of influence columns and couplings, over "
-                f"{GAP_ROWS_MAX_BYTES / 2**20:.0f} MiB: a shorter line, a coarser mesh or "
-                "closed layers 'bilateral'", field="solver.closed_layers")
+        # priced here, before the run's factor, under this option's name
+        check_gap_memory(int(np.sum(pieces | lifting)), line_model.K_elements.shape[0],
+                         "solver.closed_layers", advice=", or closed layers 'bilateral'")
     sign = np.where(lifting, -1.0, 1.0)
     return gap_contacts(sp.diags_array(sign) @ rows, sign * p.k_N_m, p.x_m, pieces | lifting,
                         opening, c_Ns_m=sign * p.c_Ns_m)

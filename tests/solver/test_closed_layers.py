@@ -96,9 +96,9 @@ def test_lift_off_needs_a_hanging_run_and_a_bonded_mortar_stays_bilateral():
 
 
 def test_lift_off_contacts_over_their_memory_stop_before_the_columns(monkeypatch):
-    from solver import simulate
+    from solver import coupling
 
-    monkeypatch.setattr(simulate, "GAP_ROWS_MAX_BYTES", 2**20)
+    monkeypatch.setattr(coupling, "GAP_ROWS_MAX_BYTES", 2**20)
     with pytest.raises(ResourceLimitError) as err:
         prepare_run(scenario_from_dict(SMALL))
     assert err.value.field == "solver.closed_layers"
